@@ -1,0 +1,107 @@
+<?xml version="1.0"?>
+<robot name="three_link_planar_vertical">
+  <material name="grey">
+    <color rgba="0.6 0.6 0.65 1" />
+  </material>
+  <material name="orange">
+    <color rgba="0.95 0.5 0.1 1" />
+  </material>
+  <link name="base_link">
+    <visual>
+      <geometry>
+        <cylinder radius="0.05" length="0.1" />
+      </geometry>
+      <material name="grey" />
+    </visual>
+  </link>
+  <link name="link1">
+    <inertial>
+      <origin xyz="0.3 0 0" rpy="0 0 0" />
+      <mass value="4" />
+      <inertia ixx="0.0032" ixy="0" ixz="0" iyy="0.1216" iyz="0" izz="0.1216" />
+    </inertial>
+    <visual>
+      <origin xyz="0.3 0 0" rpy="0 1.57079632679 0" />
+      <geometry>
+        <cylinder radius="0.04" length="0.6" />
+      </geometry>
+      <material name="grey" />
+    </visual>
+    <visual>
+      <origin xyz="0.3 0 0" rpy="0 0 0" />
+      <geometry>
+        <sphere radius="0.08" />
+      </geometry>
+      <material name="orange" />
+    </visual>
+  </link>
+  <joint name="joint1" type="revolute">
+    <parent link="base_link" />
+    <child link="link1" />
+    <origin xyz="0 0 0" rpy="0 0 0" />
+    <axis xyz="0 1 0" />
+    <limit effort="150" velocity="6" lower="-3.14159265359" upper="3.14159265359" />
+  </joint>
+  <link name="link2">
+    <inertial>
+      <origin xyz="0.25 0 0" rpy="0 0 0" />
+      <mass value="3" />
+      <inertia ixx="0.0024" ixy="0" ixz="0" iyy="0.0637" iyz="0" izz="0.0637" />
+    </inertial>
+    <visual>
+      <origin xyz="0.25 0 0" rpy="0 1.57079632679 0" />
+      <geometry>
+        <cylinder radius="0.04" length="0.5" />
+      </geometry>
+      <material name="grey" />
+    </visual>
+    <visual>
+      <origin xyz="0.25 0 0" rpy="0 0 0" />
+      <geometry>
+        <sphere radius="0.08" />
+      </geometry>
+      <material name="orange" />
+    </visual>
+  </link>
+  <joint name="joint2" type="revolute">
+    <parent link="link1" />
+    <child link="link2" />
+    <origin xyz="0.6 0 0" rpy="0 0 0" />
+    <axis xyz="0 1 0" />
+    <limit effort="80" velocity="6" lower="-3.14159265359" upper="3.14159265359" />
+  </joint>
+  <link name="link3">
+    <inertial>
+      <origin xyz="0.2 0 0" rpy="0 0 0" />
+      <mass value="2" />
+      <inertia ixx="0.0016" ixy="0" ixz="0" iyy="0.0274666666667" iyz="0" izz="0.0274666666667" />
+    </inertial>
+    <visual>
+      <origin xyz="0.2 0 0" rpy="0 1.57079632679 0" />
+      <geometry>
+        <cylinder radius="0.04" length="0.4" />
+      </geometry>
+      <material name="grey" />
+    </visual>
+    <visual>
+      <origin xyz="0.2 0 0" rpy="0 0 0" />
+      <geometry>
+        <sphere radius="0.08" />
+      </geometry>
+      <material name="orange" />
+    </visual>
+  </link>
+  <joint name="joint3" type="revolute">
+    <parent link="link2" />
+    <child link="link3" />
+    <origin xyz="0.5 0 0" rpy="0 0 0" />
+    <axis xyz="0 1 0" />
+    <limit effort="40" velocity="6" lower="-3.14159265359" upper="3.14159265359" />
+  </joint>
+  <link name="tip" />
+  <joint name="tip_joint" type="fixed">
+    <parent link="link3" />
+    <child link="tip" />
+    <origin xyz="0.4 0 0" rpy="0 0 0" />
+  </joint>
+</robot>

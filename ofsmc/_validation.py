@@ -1,0 +1,76 @@
+"""Shape and value checks shared by every public boundary."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ofsmc.errors import ConfigError, ShapeError
+
+FloatArray = NDArray[np.float64]
+
+
+def as_vector(name: str, value: ArrayLike, size: int) -> FloatArray:
+    """Return ``value`` as a finite float vector of length ``size``.
+
+    Raises:
+        ShapeError: naming the argument, the expected and the found shape.
+    """
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != (size,):
+        raise ShapeError(f"{name}: expected shape ({size},) but found {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ShapeError(f"{name}: expected finite values but found {arr}")
+    return arr
+
+
+def broadcast_vector(name: str, value: ArrayLike, size: int) -> FloatArray:
+    """A scalar becomes ``size`` copies; a vector must have length ``size``."""
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 0:
+        arr = np.full(size, float(arr))
+    return as_vector(name, arr, size)
+
+
+def as_gain_matrix(name: str, value: ArrayLike, size: int) -> FloatArray:
+    """A scalar or vector becomes a diagonal matrix; a square matrix is kept.
+
+    Returns a ``(size, size)`` float matrix.
+    """
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 0:
+        return np.eye(size) * float(arr)
+    if arr.ndim == 1:
+        return np.diag(as_vector(name, arr, size))
+    if arr.shape != (size, size):
+        raise ShapeError(
+            f"{name}: expected a scalar, shape ({size},) or ({size}, {size}) but found {arr.shape}"
+        )
+    if not np.all(np.isfinite(arr)):
+        raise ShapeError(f"{name}: expected finite values but found {arr}")
+    return arr
+
+
+def require_positive(name: str, value: Any) -> None:
+    """Raise ``ConfigError`` unless every entry of ``value`` is > 0."""
+    arr = np.asarray(value, dtype=float)
+    if not np.all(arr > 0) or not np.all(np.isfinite(arr)):
+        raise ConfigError(f"{name}={_fmt(value)} must be > 0")
+
+
+def require_positive_definite(name: str, value: FloatArray) -> None:
+    """Raise ``ConfigError`` unless the symmetric part of ``value`` is positive definite."""
+    sym = 0.5 * (value + value.T)
+    if np.min(np.linalg.eigvalsh(sym)) <= 0:
+        raise ConfigError(f"{name}={_fmt(value)} must be positive definite")
+
+
+def _fmt(value: Any) -> str:
+    arr = np.asarray(value)
+    if arr.ndim == 2 and np.allclose(arr, np.diag(np.diag(arr))):
+        return f"diag({np.array2string(np.diag(arr), precision=4)})"
+    if arr.ndim == 0:
+        return f"{float(arr):g}"
+    return np.array2string(arr, precision=4)

@@ -1,0 +1,36 @@
+"""The exception hierarchy of ofsmc: one root, specific errors that also subclass a built-in."""
+
+from __future__ import annotations
+
+__all__ = [
+    "ConfigError",
+    "OfsmcError",
+    "ResultFileError",
+    "RobotLoadError",
+    "RobotModelError",
+    "ShapeError",
+]
+
+
+class OfsmcError(Exception):
+    """Root of every error raised by ofsmc."""
+
+
+class ShapeError(OfsmcError, ValueError):
+    """An array argument has the wrong shape or holds non-finite values."""
+
+
+class ConfigError(OfsmcError, ValueError):
+    """A configuration value breaks its rule (e.g. a gain that must be positive)."""
+
+
+class RobotLoadError(OfsmcError, ValueError):
+    """A robot source cannot be found or parsed (missing file, bad XML, unknown name)."""
+
+
+class RobotModelError(OfsmcError, ValueError):
+    """A robot loads but is not a model ofsmc can control (floating base, bad inertia, ...)."""
+
+
+class ResultFileError(OfsmcError, ValueError):
+    """A result file is missing, truncated or not an ofsmc result."""

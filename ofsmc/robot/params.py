@@ -1,0 +1,155 @@
+r"""Parameterizations: what the adaptive law estimates.
+
+Every parameterization is affine in Pinocchio's inertial parameters :math:`\pi` (10 per moving body,
+``[m, m c_x, m c_y, m c_z, I_xx, I_xy, I_yy, I_xz, I_yz, I_zz]``):
+
+.. math::
+
+    \pi = \pi_0 + P \theta, \qquad Y(q, \dot q, \dot q_r, \ddot q_r)\,\pi
+        = Y_{\text{full}} P\,\theta + Y_{\text{full}}\,\pi_0 ,
+
+so the controller's regressor is :math:`Y_{\text{full}} P` and its known part
+:math:`Y_{\text{full}} \pi_0` (zero for ``full``, ``masses`` and ``base``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from ofsmc._validation import FloatArray, as_vector
+from ofsmc.errors import ConfigError
+
+__all__ = ["PARAMETERIZATIONS", "PI_NAMES", "Parameterization"]
+
+PI_NAMES = ("m", "mcx", "mcy", "mcz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
+PARAMETERIZATIONS = ("full", "masses", "payload", "base")
+
+
+@dataclass(frozen=True, eq=False)
+class Parameterization:
+    r"""An affine map :math:`\pi = \pi_0 + P\theta` from the estimate :math:`\theta` to π.
+
+    Attributes:
+        kind: ``full``, ``masses``, ``payload`` or ``base``.
+        names: one name per entry of :math:`\theta`.
+        P: ``(10 N, p)`` matrix.
+        pi0: ``(10 N,)`` known parameters.
+        columns: when ``P`` only selects columns of the identity, their indices (fast path).
+        has_known_part: whether :math:`Y \pi_0` must be added to the torque (``payload`` only).
+    """
+
+    kind: str
+    names: tuple[str, ...]
+    P: FloatArray
+    pi0: FloatArray
+    columns: np.ndarray | None
+    has_known_part: bool
+
+    @property
+    def size(self) -> int:
+        """Number of estimated parameters p."""
+        return len(self.names)
+
+    def reduce(self, y_full: FloatArray) -> FloatArray:
+        """The parameterization's regressor ``Y_full P`` from the full ``(nv, 10 N)`` one."""
+        if self.kind == "full":
+            return y_full
+        if self.columns is not None:
+            return y_full[:, self.columns]
+        return y_full @ self.P
+
+    def pi(self, theta: FloatArray) -> FloatArray:
+        """Full inertial parameters for ``theta``: ``pi0 + P theta``."""
+        theta = as_vector("theta", theta, self.size)
+        return self.pi0 + self.P @ theta
+
+    def theta_of(self, pi: FloatArray) -> FloatArray:
+        """The θ that reproduces ``pi``'s torques (least squares through ``P``)."""
+        theta, *_ = np.linalg.lstsq(self.P, pi - self.pi0, rcond=None)
+        return theta
+
+
+def full(pi: FloatArray, body_names: list[str]) -> Parameterization:
+    """θ = π: all 10 parameters of every moving body."""
+    n = pi.size
+    names = tuple(f"{b}.{p}" for b in body_names for p in PI_NAMES)
+    return Parameterization("full", names, np.eye(n), np.zeros(n), np.arange(n), False)
+
+
+def masses(pi: FloatArray, body_names: list[str]) -> Parameterization:
+    """One mass per body, ``π_i = θ_i · π̄_i`` with ``π̄_i = π_i / m_i`` fixed."""
+    nb = len(body_names)
+    P = np.zeros((pi.size, nb))
+    for i in range(nb):
+        block = pi[10 * i : 10 * i + 10]
+        if block[0] <= 0:
+            raise ConfigError(
+                f"params='masses' needs a positive mass on every body; {body_names[i]} has "
+                f"m={block[0]:g}"
+            )
+        P[10 * i : 10 * i + 10, i] = block / block[0]
+    names = tuple(f"{b}.m" for b in body_names)
+    return Parameterization("masses", names, P, np.zeros(pi.size), None, False)
+
+
+def payload(pi: FloatArray, body_names: list[str], body: str | None) -> Parameterization:
+    """The 10 parameters of one body (default: the last); the others are known."""
+    name = body_names[-1] if body is None else body
+    if name not in body_names:
+        raise ConfigError(
+            f"payload body {name!r} is not a moving body; expected one of {', '.join(body_names)}"
+        )
+    k = body_names.index(name)
+    cols = np.arange(10 * k, 10 * k + 10)
+    P = np.zeros((pi.size, 10))
+    P[cols, np.arange(10)] = 1.0
+    pi0 = pi.copy()
+    pi0[cols] = 0.0
+    names = tuple(f"{name}.{p}" for p in PI_NAMES)
+    return Parameterization("payload", names, P, pi0, cols, True)
+
+
+def base(
+    pi: FloatArray,
+    body_names: list[str],
+    sample_regressor: Callable[[np.random.Generator], FloatArray],
+    *,
+    samples: int = 40,
+    seed: int = 0,
+    rtol: float = 1e-8,
+) -> Parameterization:
+    r"""Identifiable combinations by QR with column pivoting of stacked regressors.
+
+    With :math:`W \Pi = Q [R_{11}\; R_{12}]`, the independent columns :math:`\pi_1` carry the
+    base parameters :math:`\theta = \pi_1 + R_{11}^{-1}R_{12}\,\pi_2`. The map back is
+    :math:`\pi = \pi_{\text{nom}} + E_1(\theta - \theta_{\text{nom}})`, so a θ near the loaded
+    model's gives a model near it, and :math:`Y_{\text{full}}\pi_0 = 0`.
+    """
+    import scipy.linalg
+
+    rng = np.random.default_rng(seed)
+    W = np.vstack([sample_regressor(rng) for _ in range(samples)])
+    scale = np.linalg.norm(W, axis=0)
+    scale[scale == 0] = 1.0
+    _, R, perm = scipy.linalg.qr(W / scale, mode="economic", pivoting=True)
+    diag = np.abs(np.diag(R))
+    rank = int(np.sum(diag > rtol * diag[0]))
+    independent = np.sort(perm[:rank])
+    dependent = np.setdiff1d(np.arange(pi.size), independent)
+    # Express the dependent columns through the independent ones: W2 = W1 K.
+    W1, W2 = W[:, independent], W[:, dependent]
+    K = np.linalg.lstsq(W1, W2, rcond=None)[0] if dependent.size else np.zeros((rank, 0))
+    theta_nom = pi[independent] + K @ pi[dependent]
+    P = np.zeros((pi.size, rank))
+    P[independent, np.arange(rank)] = 1.0
+    pi0 = pi - P @ theta_nom
+    all_names = [f"{b}.{p}" for b in body_names for p in PI_NAMES]
+    names = tuple(all_names[i] + ("+" if _has_mix(K, j) else "") for j, i in enumerate(independent))
+    return Parameterization("base", names, P, pi0, independent, False)
+
+
+def _has_mix(K: FloatArray, row: int) -> bool:
+    return bool(K.size) and bool(np.any(np.abs(K[row]) > 1e-9))
