@@ -193,8 +193,9 @@ class Robot:
 
     def posture(self) -> FloatArray:
         """A reference posture: the middle of the joint range, 0 where unlimited."""
-        mid = 0.5 * (self.position_lower + self.position_upper)
-        return np.where(np.isfinite(mid), mid, 0.0)
+        lo, hi = self.position_lower, self.position_upper
+        finite = np.isfinite(lo) & np.isfinite(hi)
+        return np.where(finite, 0.5 * (np.where(finite, lo, 0.0) + np.where(finite, hi, 0.0)), 0.0)
 
     # ----------------------------------------------------------------------------------------
     # dynamics (public, checked)

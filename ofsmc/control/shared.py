@@ -1,0 +1,131 @@
+r"""The pieces every sliding-mode controller here shares, written once.
+
+- :func:`sat`: :math:`\mathrm{sat}(y) = \mathrm{clip}(y, -1, 1)`.
+- :func:`sliding_variables`: :math:`S = e_2 + \lambda e_1`, :math:`\dot q_r = \dot q_d - \lambda
+  e_1`, :math:`\ddot q_r = \ddot q_d - \lambda e_2` (the paper's "λ ė2" is a typo, SPEC §6).
+- :class:`SmoothProjection`: eq. (17).
+- :class:`GradientAdaptation`: :math:`\dot{\hat\theta} = \mathrm{Proj}(\hat\theta, -\Gamma Y^T S)`
+  (the paper's + sign is an erratum), integrated at the control period.
+- :class:`TorqueLimit`: :math:`\tau_i \leftarrow \tau_{\max,i}\,\mathrm{sat}(\tau_i/\tau_{\max,i})`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ofsmc._validation import FloatArray, require_positive
+from ofsmc.errors import ConfigError
+
+__all__ = [
+    "GradientAdaptation",
+    "SmoothProjection",
+    "TorqueLimit",
+    "sat",
+    "sliding_variables",
+]
+
+
+def sat(y: FloatArray) -> FloatArray:
+    """Unit saturation, elementwise (``np.clip`` costs ~3× more on small vectors)."""
+    return np.minimum(np.maximum(y, -1.0), 1.0)
+
+
+def sliding_variables(
+    e1: FloatArray, e2: FloatArray, lam: FloatArray, qd_d: FloatArray, qdd_d: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """``(S, q̇_r, q̈_r)`` for position error ``e1`` [rad] and velocity error ``e2`` [rad/s]."""
+    return e2 + lam * e1, qd_d - lam * e1, qdd_d - lam * e2
+
+
+@dataclass(frozen=True)
+class SmoothProjection:
+    r"""Smooth parameter projection (17) on the box ``a ≤ θ ≤ b`` with margin δ.
+
+    .. math::
+
+        \mathrm{Proj}(\hat\theta, \Psi)_i = \begin{cases}
+          (1 + (b_i - \hat\theta_i)/\delta)\,\Psi_i & \hat\theta_i > b_i,\ \Psi_i > 0 \\
+          (1 + (\hat\theta_i - a_i)/\delta)\,\Psi_i & \hat\theta_i < a_i,\ \Psi_i < 0 \\
+          \Psi_i & \text{otherwise}
+        \end{cases}
+
+    In continuous time the estimate stays in ``[a − δ, b + δ]``; :meth:`step` also clips to that
+    box so that the discrete (Euler) update keeps the property exactly.
+    """
+
+    lower: FloatArray
+    upper: FloatArray
+    delta: float
+
+    def __post_init__(self) -> None:
+        lo = np.atleast_1d(np.asarray(self.lower, dtype=float))
+        hi = np.atleast_1d(np.asarray(self.upper, dtype=float))
+        if lo.shape != hi.shape:
+            raise ConfigError(f"projection bounds a {lo.shape} and b {hi.shape} differ in shape")
+        if not np.all(lo < hi):
+            raise ConfigError(f"projection bounds a={lo} and b={hi} must satisfy a < b")
+        require_positive("delta", self.delta)
+        object.__setattr__(self, "lower", lo)
+        object.__setattr__(self, "upper", hi)
+        object.__setattr__(self, "_floor", lo - self.delta)
+        object.__setattr__(self, "_ceil", hi + self.delta)
+
+    def rate(self, theta: FloatArray, psi: FloatArray) -> FloatArray:
+        """The projected rate for the unprojected rate ``psi``."""
+        lo, hi = self.lower, self.upper
+        above = (theta > hi) & (psi > 0)
+        below = (theta < lo) & (psi < 0)
+        if not (above.any() or below.any()):
+            return psi
+        out = psi.copy()
+        out[above] *= 1.0 + (hi - theta)[above] / self.delta
+        out[below] *= 1.0 + (theta - lo)[below] / self.delta
+        return out
+
+    def step(self, theta: FloatArray, psi: FloatArray, dt: float) -> FloatArray:
+        """One Euler step of ``θ̇ = Proj(θ, Ψ)``, kept in ``[a − δ, b + δ]``."""
+        new = theta + dt * self.rate(theta, psi)
+        return np.minimum(np.maximum(new, self._floor), self._ceil)
+
+
+class GradientAdaptation:
+    r"""The adaptation law :math:`\dot{\hat\theta} = \mathrm{Proj}(\hat\theta, -\Gamma Y^T S)`.
+
+    Args:
+        gamma: adaptation gain Γ (scalar or per parameter, > 0).
+        projection: a :class:`SmoothProjection`, or ``None`` for the plain gradient law.
+    """
+
+    def __init__(self, gamma: FloatArray, projection: SmoothProjection | None) -> None:
+        self.gamma = gamma
+        self.projection = projection
+
+    def step(self, theta: FloatArray, Y: FloatArray, S: FloatArray, dt: float) -> FloatArray:
+        psi = -self.gamma * (S @ Y)
+        if self.projection is None:
+            return theta + dt * psi
+        return self.projection.step(theta, psi, dt)
+
+
+class TorqueLimit:
+    """Symmetric torque saturation ``|τ_i| ≤ τ_max,i`` (infinite entries never saturate)."""
+
+    def __init__(self, tau_max: ArrayLike, nv: int) -> None:
+        arr = np.asarray(tau_max, dtype=float)
+        if arr.ndim == 0:
+            arr = np.full(nv, float(arr))
+        if arr.shape != (nv,):
+            raise ConfigError(f"tau_max: expected a scalar or shape ({nv},) but found {arr.shape}")
+        if not np.all(arr > 0):  # also rejects NaN
+            raise ConfigError(f"tau_max={arr} must be > 0 (inf for no limit)")
+        self.tau_max = arr
+        self._neg = -arr
+        self.active = bool(np.any(np.isfinite(arr)))
+
+    def apply(self, tau: FloatArray) -> FloatArray:
+        if not self.active:
+            return tau
+        return np.minimum(np.maximum(tau, self._neg), self.tau_max)

@@ -1,0 +1,167 @@
+r"""The sliding-mode family of the paper, one class:
+
+- SMC (3): fixed θ̂, ``τ = Y θ̂ + known − 𝒦 S − K sat(S/φ)``;
+- ASMC (15)–(17): the same with :math:`\dot{\hat\theta} = \mathrm{Proj}(\hat\theta, -\Gamma Y^T S)`;
+- OFBSMC (8) and AOFBSMC (21)–(22): the same laws with the linear observer's ê1, ê2 in place of
+  e1, e2 (in S, q̇_r and q̈_r) and the regressor at the measured q and q̇ = ê2 + q̇_d.
+
+Any observer can supply the velocity of the state-feedback forms (backward difference, Levant,
+the linear observer itself).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ofsmc._validation import FloatArray, as_vector, broadcast_vector, require_positive
+from ofsmc.control.base import Controller
+from ofsmc.control.shared import GradientAdaptation, SmoothProjection, sat, sliding_variables
+from ofsmc.errors import ConfigError
+from ofsmc.observers.base import Observer
+from ofsmc.reference import Reference
+
+__all__ = ["AdaptationConfig", "SMCGains", "SlidingModeController"]
+
+
+@dataclass(frozen=True)
+class SMCGains:
+    """Gains of the sliding-mode laws (paper §4: λ = 5, 𝒦 = 125, K = 15, φ = 0.7).
+
+    Each is a scalar (same for every joint) or one value per joint; all must be > 0.
+
+    Attributes:
+        lam: sliding-surface slope λ [1/s].
+        k_feedback: feedback gain 𝒦 [N·m·s/rad].
+        k_switch: switching gain K [N·m].
+        phi: boundary-layer width φ [rad/s].
+    """
+
+    lam: float | tuple[float, ...] = 5.0
+    k_feedback: float | tuple[float, ...] = 125.0
+    k_switch: float | tuple[float, ...] = 15.0
+    phi: float | tuple[float, ...] = 0.7
+
+    def __post_init__(self) -> None:
+        for name in ("lam", "k_feedback", "k_switch", "phi"):
+            require_positive(name, getattr(self, name))
+
+    def vectors(self, nv: int) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """``(λ, 𝒦, K, φ)`` as vectors of length ``nv`` (shape errors name the field)."""
+        return tuple(  # type: ignore[return-value]
+            broadcast_vector(name, getattr(self, name), nv)
+            for name in ("lam", "k_feedback", "k_switch", "phi")
+        )
+
+    def scaled(self, factor: FloatArray | float) -> SMCGains:
+        """𝒦 and K multiplied by ``factor`` (per joint), λ and φ kept."""
+        f = np.asarray(factor, dtype=float)
+        k = np.asarray(self.k_feedback, dtype=float) * f
+        s = np.asarray(self.k_switch, dtype=float) * f
+        return SMCGains(self.lam, tuple(np.atleast_1d(k)), tuple(np.atleast_1d(s)), self.phi)
+
+
+@dataclass(frozen=True)
+class AdaptationConfig:
+    """Adaptation law (16) with the smooth projection (17).
+
+    Attributes:
+        gamma: Γ, scalar or per parameter, > 0.
+        lower, upper: projection box ``a < b`` (scalar or per parameter); ignored without
+            projection.
+        delta: projection margin δ > 0.
+        projection: apply (17); ``False`` gives the plain gradient law.
+    """
+
+    gamma: float | tuple[float, ...] = 10.0
+    lower: float | tuple[float, ...] = -10.0
+    upper: float | tuple[float, ...] = 10.0
+    delta: float = 0.5
+    projection: bool = True
+
+    def __post_init__(self) -> None:
+        require_positive("gamma", self.gamma)
+        require_positive("delta", self.delta)
+        lo, hi = np.asarray(self.lower, dtype=float), np.asarray(self.upper, dtype=float)
+        if self.projection and not np.all(lo < hi):
+            raise ConfigError(
+                f"projection bounds lower={self.lower} and upper={self.upper} must satisfy a < b"
+            )
+
+    def build(self, p: int) -> GradientAdaptation:
+        gamma = broadcast_vector("gamma", self.gamma, p)
+        proj = None
+        if self.projection:
+            proj = SmoothProjection(
+                broadcast_vector("lower", self.lower, p),
+                broadcast_vector("upper", self.upper, p),
+                self.delta,
+            )
+        return GradientAdaptation(gamma, proj)
+
+
+class SlidingModeController(Controller):
+    """SMC (3), ASMC (15)–(17), OFBSMC (8) and AOFBSMC (21)–(22).
+
+    Args:
+        robot: the controller's model; its parameterization defines θ̂.
+        reference: desired trajectory.
+        dt: control period [s].
+        gains: :class:`SMCGains`.
+        theta_hat: initial (or, without adaptation, fixed) estimate, shape ``(p,)``; default the
+            robot's own θ.
+        adaptation: :class:`AdaptationConfig`, or ``None`` for the non-adaptive SMC.
+        observer: velocity source; ``None`` means measured velocity.
+        output_feedback: use the observer's position estimate in the errors too.
+        tau_max: torque limit per joint [N·m]; default the robot's effort limits; ``inf`` none.
+    """
+
+    def __init__(self, robot, reference: Reference, dt: float, gains: SMCGains | None = None, *,
+                 theta_hat: FloatArray | None = None,
+                 adaptation: AdaptationConfig | None = None,
+                 observer: Observer | None = None, output_feedback: bool = False,
+                 tau_max=None, name: str | None = None) -> None:
+        super().__init__(robot, reference, dt, observer=observer,
+                         output_feedback=output_feedback, tau_max=tau_max)
+        self.gains = gains or SMCGains()
+        self._lam, self._kfb, self._ksw, self._phi = self.gains.vectors(robot.nv)
+        self._inv_phi = 1.0 / self._phi
+        p = robot.parameterization.size
+        self.theta0 = (
+            robot.theta.copy() if theta_hat is None else as_vector("theta_hat", theta_hat, p)
+        )
+        self.adaptation_config = adaptation
+        self.adaptation = adaptation.build(p) if adaptation is not None else None
+        self.theta_hat = self.theta0.copy()
+        adaptive, of = self.adaptation is not None, self.output_feedback
+        self.name = name or {(False, False): "smc", (False, True): "ofbsmc",
+                             (True, False): "asmc", (True, True): "aofbsmc"}[(adaptive, of)]
+
+    def reset(self, q0: FloatArray, v0: FloatArray | None = None, t0: float = 0.0) -> None:
+        super().reset(q0, v0, t0)
+        self.theta_hat = self.theta0.copy()
+
+    @property
+    def gamma(self) -> FloatArray | None:
+        """Γ as a vector, or ``None`` without adaptation."""
+        return None if self.adaptation is None else self.adaptation.gamma
+
+    def _control(self, t: float, q_meas: FloatArray, q: FloatArray, v: FloatArray,
+                 qd: FloatArray, qd_d: FloatArray, qdd_d: FloatArray) -> FloatArray:
+        e1 = q - qd
+        e2 = v - qd_d
+        S, vr, ar = sliding_variables(e1, e2, self._lam, qd_d, qdd_d)
+        Y, known = self.robot._regressor_and_known(q_meas, v, vr, ar)
+        theta = self.theta_hat
+        tau = Y @ theta
+        if known is not None:
+            tau += known
+        tau -= self._kfb * S
+        tau -= self._ksw * sat(S * self._inv_phi)
+        sig = self.signals
+        sig["S"] = S
+        sig["theta_hat"] = theta
+        if self.adaptation is not None:
+            self.theta_hat = self.adaptation.step(theta, Y, S, self.dt)
+        return tau

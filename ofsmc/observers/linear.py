@@ -1,0 +1,160 @@
+r"""The model-free linear high-gain observer (9) and the model-based observer (26).
+
+Both work per joint in error coordinates :math:`e_1 = q - q_d`, fed by the measured :math:`e_1`:
+
+.. math::
+
+    \dot{\hat e}_1 = \hat e_2 + \frac{H_1}{\epsilon}(e_1 - \hat e_1), \qquad
+    \dot{\hat e}_2 = \frac{H_2}{\epsilon^2}(e_1 - \hat e_1) \; [+\, f]
+
+which is linear time-invariant, so it is discretized exactly: with the measurement held over a
+sample (zero-order hold), :math:`x_{k+1} = A_d x_k + B_d e_{1,k} + F_d f_k` with
+:math:`[A_d\; B_d\; F_d]` from one matrix exponential. The estimate returned at sample k is the
+continuous observer's state at :math:`t_k`, driven by the held measurements before it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+
+from ofsmc._validation import FloatArray, broadcast_vector, require_positive
+from ofsmc.errors import ConfigError
+from ofsmc.observers.base import Observer, ReferenceSample, zeros_if_none
+
+__all__ = ["LinearObserver", "LinearObserverConfig", "ModelBasedObserver", "discretize"]
+
+
+@dataclass(frozen=True)
+class LinearObserverConfig:
+    """Gains of observer (9).
+
+    Attributes:
+        H1, H2: gains (scalar or per joint); ``A_o = [[-H1, 1], [-H2, 0]]`` is Hurwitz iff both
+            are > 0.
+        epsilon: small parameter ε > 0 [s]; the observer's natural frequency is √H2 / ε [rad/s].
+    """
+
+    H1: float | tuple[float, ...] = 1.0
+    H2: float | tuple[float, ...] = 1.0
+    epsilon: float = 0.01
+
+    def __post_init__(self) -> None:
+        require_positive("epsilon", self.epsilon)
+        for name in ("H1", "H2"):
+            value = np.asarray(getattr(self, name), dtype=float)
+            if not np.all(value > 0):
+                raise ConfigError(
+                    f"{name}={getattr(self, name)} must be > 0 so that A_o = [[-H1, 1], [-H2, 0]] "
+                    "is Hurwitz"
+                )
+
+    def natural_frequency(self, nv: int) -> FloatArray:
+        """√H2 / ε per joint [rad/s]."""
+        return np.sqrt(broadcast_vector("H2", self.H2, nv)) / self.epsilon
+
+    def continuous_matrices(self, nv: int) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """``(A, B, F)`` of the per-joint-interleaved state ``[ê1_1, ê2_1, ê1_2, ...]``."""
+        h1 = broadcast_vector("H1", self.H1, nv) / self.epsilon
+        h2 = broadcast_vector("H2", self.H2, nv) / self.epsilon**2
+        A = np.zeros((2 * nv, 2 * nv))
+        B = np.zeros((2 * nv, nv))
+        F = np.zeros((2 * nv, nv))
+        for j in range(nv):
+            A[2 * j : 2 * j + 2, 2 * j : 2 * j + 2] = [[-h1[j], 1.0], [-h2[j], 0.0]]
+            B[2 * j : 2 * j + 2, j] = [h1[j], h2[j]]
+            F[2 * j + 1, j] = 1.0
+        return A, B, F
+
+
+def discretize(A: FloatArray, B: FloatArray, dt: float) -> tuple[FloatArray, FloatArray]:
+    """Exact zero-order-hold discretization: ``expm([[A, B], [0, 0]] dt)``."""
+    n, m = B.shape
+    big = np.zeros((n + m, n + m))
+    big[:n, :n] = A
+    big[:n, n:] = B
+    e = scipy.linalg.expm(big * dt)
+    return e[:n, :n], e[:n, n:]
+
+
+class LinearObserver(Observer):
+    """Model-free linear observer (9), exact ZOH discretization at the sample period."""
+
+    def __init__(self, nv: int, dt: float, config: LinearObserverConfig | None = None) -> None:
+        super().__init__(nv, dt)
+        require_positive("dt", dt)
+        self.config = config or LinearObserverConfig()
+        A, B, F = self.config.continuous_matrices(nv)
+        self.A, self.B, self.F = A, B, F
+        Ad, BFd = discretize(A, np.hstack([B, F]), dt)
+        # Reorder to state [ê1 (nv), ê2 (nv)] so the estimates are contiguous slices.
+        perm = np.concatenate([np.arange(0, 2 * nv, 2), np.arange(1, 2 * nv, 2)])
+        self.Ad = Ad[np.ix_(perm, perm)]
+        self.Bd = BFd[perm, :nv]
+        self.Fd = BFd[perm, nv:]
+        self._x = np.zeros(2 * nv)
+        self._e1_held: FloatArray | None = None
+        self._f_held: FloatArray | None = None
+        self._last: tuple = (None, None, None)
+
+    def reset(self, q0: FloatArray, v0: FloatArray | None = None,
+              ref: ReferenceSample | None = None) -> None:
+        q0 = np.asarray(q0, dtype=float)
+        v0 = zeros_if_none(v0, self.nv)
+        if ref is not None:
+            q0, v0 = q0 - ref.q, v0 - ref.qd
+        self._x = np.concatenate([q0, v0])
+        self._e1_held = None
+        self._f_held = None
+
+    def update(
+        self, q_meas: FloatArray, ref: ReferenceSample | None = None
+    ) -> tuple[FloatArray, FloatArray]:
+        n = self.nv
+        if self._e1_held is not None:
+            x = self.Ad @ self._x + self.Bd @ self._e1_held
+            if self._f_held is not None:
+                x += self.Fd @ self._f_held
+            self._x = x
+        e1 = q_meas if ref is None else q_meas - ref.q
+        self._e1_held = e1
+        x = self._x
+        if ref is None:
+            q_hat, v_hat = x[:n].copy(), x[n:].copy()
+        else:
+            q_hat, v_hat = x[:n] + ref.q, x[n:] + ref.qd
+        self._last = (q_hat, v_hat, ref)
+        return q_hat, v_hat
+
+    @property
+    def e_hat(self) -> tuple[FloatArray, FloatArray]:
+        """The error-coordinate estimates ``(ê1, ê2)`` (copies)."""
+        return self._x[: self.nv].copy(), self._x[self.nv :].copy()
+
+    def state(self) -> dict[str, FloatArray]:
+        e1, e2 = self.e_hat
+        return {"e1_hat": e1, "e2_hat": e2}
+
+
+class ModelBasedObserver(LinearObserver):
+    r"""Nonlinear model-based observer (26): observer (9) plus the model's acceleration,
+
+    .. math:: f = \hat M^{-1}(\hat q)\,[\tau - \hat C(\hat q, \hat{\dot q})\hat{\dot q}
+              - \hat g(\hat q)] - \ddot q_d,
+
+    with the observer's own fixed model (``model``, e.g. ``robot.with_theta(θ̂_obs)``), one
+    forward-dynamics call per sample, held over the sample like the measurement.
+    """
+
+    needs_torque = True
+
+    def __init__(self, model, dt: float, config: LinearObserverConfig | None = None) -> None:
+        super().__init__(model.nv, dt, config)
+        self.model = model
+
+    def input(self, tau: FloatArray) -> None:
+        q_hat, v_hat, ref = self._last
+        acc = self.model._forward_dynamics(q_hat, v_hat, tau)
+        self._f_held = acc if ref is None else acc - ref.qdd

@@ -1,0 +1,219 @@
+r"""Desired trajectories: ``ref(t) -> (q_d, q̇_d, q̈_d)``, each of shape ``(nv,)``.
+
+All derivatives are exact (closed form or spline derivatives), never numerical differences.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ofsmc._validation import FloatArray, broadcast_vector, require_positive
+from ofsmc.errors import ConfigError, ShapeError
+
+__all__ = [
+    "Constant",
+    "FilteredSquareWave",
+    "MinimumJerk",
+    "Reference",
+    "SampledTrajectory",
+    "Sinusoid",
+]
+
+
+class Reference(ABC):
+    """A desired joint trajectory of ``nv`` joints."""
+
+    nv: int
+
+    @abstractmethod
+    def __call__(self, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """``(q_d, q̇_d, q̈_d)`` at time ``t`` [s]: [rad], [rad/s], [rad/s²]."""
+
+    def sample(self, times: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Stack the reference at ``times``: three arrays of shape ``(len(times), nv)``."""
+        rows = [self(float(t)) for t in np.asarray(times, dtype=float)]
+        return tuple(np.array([r[i] for r in rows]) for i in range(3))  # type: ignore[return-value]
+
+    def check_limits(self, robot, duration: float, *, dt: float = 0.01) -> None:
+        """Raise :class:`ConfigError` if the trajectory leaves the robot's position or velocity
+        limits within ``[0, duration]``; the message names the joint, the time and the values."""
+        if robot.nv != self.nv:
+            raise ShapeError(f"reference has {self.nv} joints but {robot.name} has {robot.nv}")
+        times = np.arange(0.0, duration + 0.5 * dt, dt)
+        q, v, _ = self.sample(times)
+        for arr, lo, hi, what in (
+            (q, robot.position_lower, robot.position_upper, "position"),
+            (v, -robot.velocity_limit, robot.velocity_limit, "velocity"),
+        ):
+            bad = (arr < lo) | (arr > hi)
+            if bad.any():
+                k, j = np.argwhere(bad)[0]
+                raise ConfigError(
+                    f"reference leaves the {what} limits of joint {robot.joint_names[j]!r} at "
+                    f"t={times[k]:.3f} s: {arr[k, j]:.4g} not in [{lo[j]:.4g}, {hi[j]:.4g}]"
+                )
+
+
+@dataclass(frozen=True)
+class Constant(Reference):
+    """Hold ``q`` (set-point regulation)."""
+
+    q: FloatArray
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "q", np.atleast_1d(np.asarray(self.q, dtype=float)))
+        object.__setattr__(self, "nv", self.q.size)
+
+    def __call__(self, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+        z = np.zeros(self.nv)
+        return self.q.copy(), z, z.copy()
+
+
+@dataclass(frozen=True)
+class FilteredSquareWave(Reference):
+    r"""A square wave through a critically damped 2nd-order filter (the paper's reference).
+
+    The input switches between ``offset + amplitude`` and ``offset − amplitude`` every half
+    ``period``, starting high at ``t = 0``; the filter :math:`\omega_n^2 / (s + \omega_n)^2` starts
+    at rest at ``offset``. With the step response :math:`s(\tau) = 1 - (1 + \omega\tau)e^{-\omega\tau}`
+    and the input's jumps :math:`\Delta u_k` at :math:`t_k`, exactly
+
+    .. math::
+
+        q_d(t) = u(t) - \sum_k \Delta u_k (1 + \omega\tau_k) e^{-\omega\tau_k},\quad
+        \dot q_d = \sum_k \Delta u_k \omega^2 \tau_k e^{-\omega\tau_k},\quad
+        \ddot q_d = \sum_k \Delta u_k \omega^2 (1 - \omega\tau_k) e^{-\omega\tau_k}
+
+    with :math:`\tau_k = t - t_k`.
+
+    Attributes:
+        nv: number of joints.
+        amplitude: [rad], scalar or per joint (paper: 1).
+        period: [s] (paper: 8).
+        omega_n: filter bandwidth [rad/s] (paper: 2).
+        offset: centre of the wave [rad], scalar or per joint.
+    """
+
+    nv: int
+    amplitude: float | FloatArray = 1.0
+    period: float = 8.0
+    omega_n: float = 2.0
+    offset: float | FloatArray = 0.0
+    _amp: FloatArray = field(init=False, repr=False)
+    _off: FloatArray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        require_positive("period", self.period)
+        require_positive("omega_n", self.omega_n)
+        if self.nv < 1:
+            raise ConfigError(f"nv={self.nv} must be ≥ 1")
+        object.__setattr__(self, "_amp", broadcast_vector("amplitude", self.amplitude, self.nv))
+        object.__setattr__(self, "_off", broadcast_vector("offset", self.offset, self.nv))
+
+    def __call__(self, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+        w = self.omega_n
+        half = 0.5 * self.period
+        n_jumps = int(math.floor(t / half)) + 1 if t >= 0 else 0
+        level = 1.0 if n_jumps % 2 == 1 else -1.0  # input level now (in units of amplitude)
+        if n_jumps == 0:
+            level = 0.0
+        pos = level
+        vel = acc = 0.0
+        # Only jumps with ωτ < 745 contribute anything representable; older ones are exactly 0.
+        first = max(0, n_jumps - 1 - int(745.0 / (w * half)) - 1)
+        for k in range(first, n_jumps):
+            du = 1.0 if k == 0 else (-2.0 if k % 2 == 1 else 2.0)
+            tau = t - k * half
+            decay = math.exp(-w * tau)
+            pos -= du * (1.0 + w * tau) * decay
+            vel += du * w * w * tau * decay
+            acc += du * w * w * (1.0 - w * tau) * decay
+        amp = self._amp
+        return self._off + amp * pos, amp * vel, amp * acc
+
+
+@dataclass(frozen=True)
+class Sinusoid(Reference):
+    """``q_d = offset + amplitude · sin(2π f t + phase)`` per joint."""
+
+    nv: int
+    amplitude: float | FloatArray = 0.5
+    frequency: float | FloatArray = 0.25
+    phase: float | FloatArray = 0.0
+    offset: float | FloatArray = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("amplitude", "frequency", "phase", "offset"):
+            object.__setattr__(self, name, broadcast_vector(name, getattr(self, name), self.nv))
+        require_positive("frequency", self.frequency)
+
+    def __call__(self, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+        w = 2.0 * np.pi * self.frequency
+        arg = w * t + self.phase
+        s, c = np.sin(arg), np.cos(arg)
+        a = self.amplitude
+        return self.offset + a * s, a * w * c, -a * w * w * s
+
+
+@dataclass(frozen=True)
+class MinimumJerk(Reference):
+    """A quintic (minimum-jerk) move from ``start`` to ``goal`` over ``[t0, t0 + duration]``,
+    held before and after, with zero velocity and acceleration at both ends."""
+
+    start: FloatArray
+    goal: FloatArray
+    duration: float = 2.0
+    t0: float = 0.0
+
+    def __post_init__(self) -> None:
+        start = np.atleast_1d(np.asarray(self.start, dtype=float))
+        object.__setattr__(self, "start", start)
+        object.__setattr__(self, "goal", broadcast_vector("goal", self.goal, start.size))
+        object.__setattr__(self, "nv", start.size)
+        require_positive("duration", self.duration)
+
+    def __call__(self, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+        T = self.duration
+        s = min(max((t - self.t0) / T, 0.0), 1.0)
+        p = 10 * s**3 - 15 * s**4 + 6 * s**5
+        inside = 0.0 < s < 1.0
+        dp = (30 * s**2 - 60 * s**3 + 30 * s**4) / T if inside else 0.0
+        ddp = (60 * s - 180 * s**2 + 120 * s**3) / T**2 if inside else 0.0
+        d = self.goal - self.start
+        return self.start + p * d, dp * d, ddp * d
+
+
+class SampledTrajectory(Reference):
+    """A trajectory through samples ``(times[k], positions[k])``: a C² cubic spline whose
+    derivatives give q̇_d and q̈_d; held at the ends."""
+
+    def __init__(self, times: ArrayLike, positions: ArrayLike, *, bc_type: str = "clamped"):
+        from scipy.interpolate import CubicSpline
+
+        t = np.asarray(times, dtype=float)
+        q = np.asarray(positions, dtype=float)
+        if q.ndim == 1:
+            q = q[:, None]
+        if t.ndim != 1 or q.shape[0] != t.size or t.size < 2:
+            raise ShapeError(
+                f"expected times (K,) and positions (K, nv) with K ≥ 2 but found {t.shape} and "
+                f"{np.asarray(positions).shape}"
+            )
+        if np.any(np.diff(t) <= 0):
+            raise ConfigError("times must be strictly increasing")
+        self.nv = q.shape[1]
+        self._t0, self._t1 = float(t[0]), float(t[-1])
+        self._spline = CubicSpline(t, q, axis=0, bc_type=bc_type)
+        self._d1 = self._spline.derivative(1)
+        self._d2 = self._spline.derivative(2)
+
+    def __call__(self, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+        if t <= self._t0 or t >= self._t1:
+            tc = min(max(t, self._t0), self._t1)
+            return self._spline(tc), np.zeros(self.nv), np.zeros(self.nv)
+        return self._spline(t), self._d1(t), self._d2(t)

@@ -1,0 +1,249 @@
+r"""The closed loop: a discrete controller at period dt (zero-order hold) on a continuous plant.
+
+Between samples the plant :math:`M(q)\ddot q + C(q,\dot q)\dot q + g(q) = \tau` (its true
+parameters, forward dynamics by ``pin.aba``) is integrated by fixed-step RK4 with ``substeps``
+steps per sample. Measurements are taken at the samples. A non-finite state or one beyond the
+bounds stops the run with status ``diverged``; Ctrl-C stops it with ``interrupted``; in both
+cases the log up to that sample is kept.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from ofsmc._validation import FloatArray, as_vector, require_positive
+from ofsmc.control.base import Controller
+from ofsmc.errors import ConfigError, ShapeError
+from ofsmc.sim.result import Result
+from ofsmc.sim.sensors import NoiseConfig, Sensor
+
+__all__ = ["Plant", "SimConfig", "simulate"]
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """How to run the loop.
+
+    Attributes:
+        duration: [s]. dt: control period [s] (paper: 1 ms). substeps: RK4 steps per sample.
+        seed: seed of every random draw (noise).
+        noise: :class:`NoiseConfig`.
+        q0, v0: initial state [rad], [rad/s] (default: the reference at t = 0, at rest).
+        max_position: ‖q‖ bound [rad]; max_velocity: ‖q̇‖ bound [rad/s]; beyond → diverged.
+    """
+
+    duration: float = 20.0
+    dt: float = 1e-3
+    substeps: int = 1
+    seed: int = 0
+    noise: NoiseConfig = field(default_factory=NoiseConfig)
+    q0: tuple[float, ...] | None = None
+    v0: tuple[float, ...] | None = None
+    max_position: float = 1e3
+    max_velocity: float = 1e4
+
+    def __post_init__(self) -> None:
+        require_positive("duration", self.duration)
+        require_positive("dt", self.dt)
+        if int(self.substeps) != self.substeps or self.substeps < 1:
+            raise ConfigError(f"substeps={self.substeps} must be a whole number ≥ 1")
+        if self.duration < self.dt:
+            raise ConfigError(f"duration={self.duration} must be ≥ dt={self.dt}")
+        require_positive("max_position", self.max_position)
+        require_positive("max_velocity", self.max_velocity)
+
+    @property
+    def samples(self) -> int:
+        return int(round(self.duration / self.dt))
+
+
+class Plant:
+    """The robot with its true parameters, integrated by RK4 under a held torque."""
+
+    def __init__(self, robot) -> None:
+        self.robot = robot
+        self.nv = robot.nv
+        self._model, self._data = robot.model, robot.data
+        self._angles = robot._config_is_angles
+
+    def accel(self, q: FloatArray, v: FloatArray, tau: FloatArray) -> FloatArray:
+        qp = q if self._angles else self.robot._to_pin(q)
+        return pin.aba(self._model, self._data, qp, v, tau)
+
+    def rk4(self, q: FloatArray, v: FloatArray, tau: FloatArray, h: float
+            ) -> tuple[FloatArray, FloatArray]:
+        """One RK4 step of length ``h`` [s] with ``tau`` held."""
+        if self._angles:
+            model, data, aba = self._model, self._data, pin.aba
+
+            def f(q_, v_, tau_):
+                return aba(model, data, q_, v_, tau_)
+        else:
+            f = self.accel
+        h2 = 0.5 * h
+        a1 = f(q, v, tau)
+        v2 = v + h2 * a1
+        a2 = f(q + h2 * v, v2, tau)
+        v3 = v + h2 * a2
+        a3 = f(q + h2 * v2, v3, tau)
+        v4 = v + h * a3
+        a4 = f(q + h * v3, v4, tau)
+        h6 = h / 6.0
+        return (q + h6 * (v + 2.0 * (v2 + v3) + v4),
+                v + h6 * (a1 + 2.0 * (a2 + a3) + a4))
+
+    def energy(self, q: FloatArray, v: FloatArray) -> float:
+        """Kinetic plus potential energy [J]."""
+        qp = self.robot._to_pin(q)
+        return float(pin.computeKineticEnergy(self._model, self._data, qp, v)
+                     + pin.computePotentialEnergy(self._model, self._data, qp))
+
+
+def _versions() -> dict[str, str]:
+    import importlib.metadata as md
+
+    out = {}
+    for pkg in ("ofsmc", "pin", "numpy", "scipy", "example-robot-data"):
+        try:
+            out[pkg] = md.version(pkg)
+        except md.PackageNotFoundError:
+            out[pkg] = "unknown"
+    return out
+
+
+def simulate(plant_robot, controller: Controller, config: SimConfig | None = None, *,
+             meta: dict | None = None,
+             progress: Callable[[int, int], None] | None = None) -> Result:
+    """Run the closed loop and return its :class:`Result` (status ``ok``, ``diverged`` or
+    ``interrupted``; the log up to the last sample is kept in every case).
+
+    Args:
+        plant_robot: the plant (a :class:`~ofsmc.Robot` with the true parameters).
+        controller: any :class:`~ofsmc.control.Controller` on a model of the same arm.
+        config: :class:`SimConfig`.
+        meta: extra metadata stored in the result.
+        progress: called as ``progress(k, n)`` about every 1 % of the run.
+    """
+    cfg = config or SimConfig()
+    nv = plant_robot.nv
+    if controller.robot.nv != nv:
+        raise ShapeError(f"controller has {controller.robot.nv} joints, plant has {nv}")
+    plant = Plant(plant_robot)
+    n = cfg.samples
+    dt, h = cfg.dt, cfg.dt / cfg.substeps
+    qd0, qdd0, _ = controller.reference(0.0)
+    q = qd0.copy() if cfg.q0 is None else as_vector("q0", cfg.q0, nv).copy()
+    v = np.zeros(nv) if cfg.v0 is None else as_vector("v0", cfg.v0, nv).copy()
+    sensor = Sensor(cfg.noise, nv, n, cfg.seed)
+    controller.reset(q, None if cfg.v0 is None else v, 0.0)
+
+    t_log = np.arange(n) * dt
+    logs: dict[str, FloatArray] = {
+        name: np.empty((n, nv))
+        for name in ("q", "v", "q_meas", "tau_applied")
+    }
+    extra: dict[str, FloatArray] = {}
+    status, message, k_done = "ok", "", n
+    needs_v = controller.needs_velocity
+    step, measure, actuate, rk4 = controller.step, sensor.measure, sensor.actuate, plant.rk4
+    substeps = cfg.substeps
+    qmax, vmax = cfg.max_position, cfg.max_velocity
+    every = max(1, n // 100)
+    L_q, L_v, L_qm, L_ta = logs["q"], logs["v"], logs["q_meas"], logs["tau_applied"]
+    qmax2, vmax2 = qmax * qmax, vmax * vmax
+    signals = controller.signals
+    wall0 = time.perf_counter()
+    k = 0
+    try:
+        for k in range(n):
+            t = k * dt
+            q_meas = measure(k, q)
+            tau = step(t, q_meas, v if needs_v else None)
+            tau_applied = actuate(k, tau)
+            L_q[k] = q
+            L_v[k] = v
+            L_qm[k] = q_meas
+            L_ta[k] = tau_applied
+            if k == 0:  # the controller's signals (reference, τ, S, θ̂, estimates...)
+                for name, value in signals.items():
+                    extra[name] = np.empty((n, np.size(value)))
+            for name, arr in extra.items():
+                arr[k] = signals[name]
+            for _ in range(substeps):
+                q, v = rk4(q, v, tau_applied, h)
+            if not (q @ q <= qmax2 and v @ v <= vmax2):  # also catches NaN
+                status = "diverged"
+                k_done = k + 1
+                message = (f"state left the bounds (‖q‖ ≤ {qmax:g} rad, ‖q̇‖ ≤ {vmax:g} rad/s) "
+                           f"or became non-finite after t = {t + dt:.4f} s")
+                log.warning("%s: %s", controller.name, message)
+                break
+            if progress is not None and k % every == 0:
+                progress(k, n)
+    except KeyboardInterrupt:
+        status, k_done = "interrupted", k
+        message = f"interrupted by the user at t = {k * dt:.4f} s"
+        log.warning(message)
+    wall = time.perf_counter() - wall0
+    if progress is not None:
+        progress(k_done, n)
+
+    signals_out = {"t": t_log[:k_done]}
+    signals_out.update({name: arr[:k_done] for name, arr in logs.items()})
+    signals_out.update({name: arr[:k_done] for name, arr in extra.items()})
+    V = lyapunov(plant_robot, controller, signals_out)
+    if V is not None:
+        signals_out["V"] = V
+    tau_max = [None if not np.isfinite(x) else float(x) for x in controller.limit.tau_max]
+    info = {
+        "robot": plant_robot.name,
+        "robot_source": str(plant_robot.source.urdf),
+        "robot_origin": plant_robot.source.origin,
+        "locked": plant_robot.locked,
+        "joint_names": list(plant_robot.joint_names),
+        "params": plant_robot.parameterization.kind,
+        "theta_true": plant_robot.theta.tolist(),
+        "controller": controller.name,
+        "dt": dt,
+        "duration": cfg.duration,
+        "substeps": cfg.substeps,
+        "seed": cfg.seed,
+        "noise": cfg.noise.as_dict(),
+        "tau_max": tau_max,
+        "wall_time": wall,
+        "real_time_factor": (k_done * dt) / wall if wall > 0 else float("inf"),
+        "versions": _versions(),
+    }
+    info.update(meta or {})
+    t_end = float(k_done * dt)
+    return Result(signals=signals_out, meta=info, status=status, t_end=t_end, message=message)
+
+
+def lyapunov(plant_robot, controller: Controller, s: dict[str, FloatArray]) -> FloatArray | None:
+    r""":math:`V = \tfrac12 S^T M(q) S + \tfrac12 \tilde\theta^T \Gamma^{-1} \tilde\theta` with the
+    true S and M of the plant and :math:`\tilde\theta = \theta - \hat\theta`, for the sliding-mode
+    controllers (the θ̃ term only when adaptive and on the same parameterization)."""
+    from ofsmc.control.smc import SlidingModeController
+
+    if not isinstance(controller, SlidingModeController) or s["t"].size == 0:
+        return None
+    lam = controller._lam
+    S = (s["v"] - s["qd_d"]) + lam * (s["q"] - s["q_d"])
+    V = np.empty(S.shape[0])
+    for i in range(S.shape[0]):
+        M = plant_robot._mass_matrix(s["q"][i])
+        V[i] = 0.5 * S[i] @ M @ S[i]
+    gamma = controller.gamma
+    same = plant_robot.parameterization is controller.robot.parameterization
+    if gamma is not None and same and "theta_hat" in s:
+        err = plant_robot.theta - s["theta_hat"]
+        V += 0.5 * np.sum(err * err / gamma, axis=1)
+    return V

@@ -1,0 +1,135 @@
+"""Simulation results and their file format.
+
+A result file is a NumPy ``.npz`` archive (uncompressed) holding one array per logged signal
+plus ``__ofsmc__``, a JSON document with ``format`` = ``"ofsmc-result"``, ``version`` and the
+run's metadata. Files are written atomically: to a temporary file beside the target, then
+renamed over it, so a crash never leaves half a file under the final name.
+
+Signals (shape ``(n,)`` or ``(n, nv)`` or ``(n, p)``, n samples at ``t``):
+``t, q, v, q_d, qd_d, qdd_d, q_meas, tau_cmd, tau, tau_applied`` always; ``q_hat, v_hat``
+with an observer; ``S, theta_hat`` for the sliding-mode controllers; ``V`` where the
+Lyapunov function is defined.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import tempfile
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ofsmc._validation import FloatArray
+from ofsmc.errors import ResultFileError
+
+__all__ = ["FORMAT", "FORMAT_VERSION", "Result", "load_result"]
+
+FORMAT = "ofsmc-result"
+FORMAT_VERSION = 1
+
+
+@dataclass
+class Result:
+    """A closed-loop run: logged signals, metadata and status.
+
+    Attributes:
+        signals: name → array, first axis time.
+        meta: JSON-serializable metadata (robot, controller, gains, noise, seed, versions...).
+        status: ``ok``, ``diverged`` or ``interrupted``.
+        t_end: time of the last logged sample [s].
+    """
+
+    signals: dict[str, FloatArray]
+    meta: dict[str, Any] = field(default_factory=dict)
+    status: str = "ok"
+    t_end: float = 0.0
+    message: str = ""
+
+    def __getattr__(self, name: str) -> FloatArray:
+        signals = self.__dict__.get("signals", {})
+        if name in signals:
+            return signals[name]
+        raise AttributeError(name)
+
+    @property
+    def t(self) -> FloatArray:
+        return self.signals["t"]
+
+    @property
+    def nv(self) -> int:
+        return int(self.signals["q"].shape[1])
+
+    def metrics(self, transient: float | None = None) -> dict[str, Any]:
+        """The metrics of SPEC §3 (see :func:`ofsmc.sim.metrics.compute_metrics`)."""
+        from ofsmc.sim.metrics import compute_metrics
+
+        return compute_metrics(self, transient=transient)
+
+    # -------------------------------------------------------------------------------- files
+
+    def save(self, path: str | Path) -> Path:
+        """Write the result atomically to ``path`` (``.npz``); return the path."""
+        path = Path(path)
+        if path.suffix != ".npz":
+            path = path.with_name(path.name + ".npz")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        header = {"format": FORMAT, "version": FORMAT_VERSION, "status": self.status,
+                  "t_end": self.t_end, "message": self.message, "meta": self.meta}
+        arrays = {k: np.ascontiguousarray(v) for k, v in self.signals.items()}
+        arrays["__ofsmc__"] = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
+        fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                np.savez(fh, **arrays)
+                fh.flush()
+                os.fsync(fh.fileno())
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+        return path
+
+
+def load_result(path: str | Path) -> Result:
+    """Read a result file written by :meth:`Result.save`.
+
+    Raises:
+        ResultFileError: missing, truncated or not an ofsmc result (the message says which).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ResultFileError(f"result file not found: {path}")
+    try:
+        with open(path, "rb") as fh:
+            raw = fh.read()
+        archive = np.load(io.BytesIO(raw), allow_pickle=False)
+        names = archive.files
+    except (zipfile.BadZipFile, ValueError, OSError, EOFError) as err:
+        raise ResultFileError(
+            f"{path}: not an ofsmc result file (expected an .npz archive written by ofsmc; "
+            f"it may be truncated): {err}"
+        ) from err
+    if "__ofsmc__" not in names:
+        raise ResultFileError(f"{path}: an .npz archive but not an ofsmc result (no header)")
+    try:
+        header = json.loads(bytes(archive["__ofsmc__"]).decode())
+        signals = {k: archive[k] for k in names if k != "__ofsmc__"}
+    except (zipfile.BadZipFile, ValueError, OSError, EOFError, json.JSONDecodeError) as err:
+        raise ResultFileError(f"{path}: ofsmc result file is damaged or truncated: {err}") from err
+    if header.get("format") != FORMAT:
+        raise ResultFileError(f"{path}: header format {header.get('format')!r}, expected {FORMAT}")
+    if int(header.get("version", -1)) > FORMAT_VERSION:
+        raise ResultFileError(
+            f"{path}: result format version {header.get('version')} is newer than this ofsmc "
+            f"reads ({FORMAT_VERSION}); upgrade ofsmc"
+        )
+    for key in ("t", "q", "tau"):
+        if key not in signals:
+            raise ResultFileError(f"{path}: result file lacks the signal {key!r}")
+    return Result(signals=signals, meta=header.get("meta", {}), status=header.get("status", "ok"),
+                  t_end=float(header.get("t_end", 0.0)), message=header.get("message", ""))
