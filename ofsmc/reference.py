@@ -80,8 +80,8 @@ class FilteredSquareWave(Reference):
 
     The input switches between ``offset + amplitude`` and ``offset − amplitude`` every half
     ``period``, starting high at ``t = 0``; the filter :math:`\omega_n^2 / (s + \omega_n)^2` starts
-    at rest at ``offset``. With the step response :math:`s(\tau) = 1 - (1 + \omega\tau)e^{-\omega\tau}`
-    and the input's jumps :math:`\Delta u_k` at :math:`t_k`, exactly
+    at rest at ``offset``. With the step response
+    :math:`s(\tau) = 1 - (1 + \omega\tau)e^{-\omega\tau}` and the input's jumps :math:`\Delta u_k` at :math:`t_k`, exactly
 
     .. math::
 
@@ -118,7 +118,7 @@ class FilteredSquareWave(Reference):
     def __call__(self, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
         w = self.omega_n
         half = 0.5 * self.period
-        n_jumps = int(math.floor(t / half)) + 1 if t >= 0 else 0
+        n_jumps = math.floor(t / half) + 1 if t >= 0 else 0
         level = 1.0 if n_jumps % 2 == 1 else -1.0  # input level now (in units of amplitude)
         if n_jumps == 0:
             level = 0.0

@@ -64,7 +64,8 @@ def test_minimum_jerk_endpoints() -> None:
     q, v, a = ref(0.0)
     np.testing.assert_allclose(q, [0, 1]) and np.testing.assert_allclose(v, 0)
     q, v, a = ref(2.0)
-    np.testing.assert_allclose(q, [1, -1]); np.testing.assert_allclose(v, 0)
+    np.testing.assert_allclose(q, [1, -1])
+    np.testing.assert_allclose(v, 0)
     np.testing.assert_allclose(a, 0)
 
 

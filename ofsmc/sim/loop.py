@@ -62,7 +62,7 @@ class SimConfig:
 
     @property
     def samples(self) -> int:
-        return int(round(self.duration / self.dt))
+        return round(self.duration / self.dt)
 
 
 class Plant:
@@ -139,7 +139,7 @@ def simulate(plant_robot, controller: Controller, config: SimConfig | None = Non
     plant = Plant(plant_robot)
     n = cfg.samples
     dt, h = cfg.dt, cfg.dt / cfg.substeps
-    qd0, qdd0, _ = controller.reference(0.0)
+    qd0, _, _ = controller.reference(0.0)
     q = qd0.copy() if cfg.q0 is None else as_vector("q0", cfg.q0, nv).copy()
     v = np.zeros(nv) if cfg.v0 is None else as_vector("v0", cfg.v0, nv).copy()
     sensor = Sensor(cfg.noise, nv, n, cfg.seed)
