@@ -9,7 +9,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from ofsmc.errors import OfsmcError
+from ofsmc.control.factory import CONTROLLERS
+from ofsmc.errors import ConfigError, OfsmcError
 
 __all__ = ["get_argument_parser", "main"]
 
@@ -29,6 +30,30 @@ def get_argument_parser() -> argparse.ArgumentParser:
     p.add_argument("--params", default="full", help="full, masses, payload or base")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=cmd_info)
+
+    p = sub.add_parser("run", help="run one closed-loop simulation and print its metrics")
+    p.add_argument("--scenario", help="a named scenario (see --list); other options override it")
+    p.add_argument("--list", action="store_true", help="list the named scenarios and exit")
+    p.add_argument("--robot", help="robot name or URDF path (default two_link_planar)")
+    p.add_argument("--controller", help=f"one of {', '.join(CONTROLLERS)} (default aofbsmc)")
+    p.add_argument("--velocity", help="velocity of smc/asmc/ct: true, difference, levant, linear")
+    p.add_argument("--params", help="parameterization: full, masses, payload, base")
+    p.add_argument("--duration", type=float, help="[s]")
+    p.add_argument("--dt", type=float, help="control period [s]")
+    p.add_argument("--substeps", type=int, help="RK4 steps per control period")
+    p.add_argument("--noise", help="'paper' (σ_q = 1e-3 rad, σ_τ = 0.5 N·m), 'none', or "
+                   "SIGMA_Q,SIGMA_TAU")
+    p.add_argument("--counts-per-rev", type=int, help="encoder quantization")
+    p.add_argument("--delay", type=int, help="measurement delay [samples]")
+    p.add_argument("--seed", type=int, help="noise seed")
+    p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                   help="override any scenario field by dotted path, e.g. "
+                   "controller.observer.epsilon=0.05 (repeatable)")
+    p.add_argument("--out", help="result file (.npz; default out/<scenario>.npz)")
+    p.add_argument("--plot", nargs="?", const="", default=None, metavar="PNG",
+                   help="also write a PNG of tracking, error and torque (default: beside --out)")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.set_defaults(func=cmd_run)
     return parser
 
 
@@ -63,6 +88,154 @@ def cmd_info(args: argparse.Namespace) -> int:
         for key, value in info.items():
             print(f"{key:15s} {value}")
     return 0
+
+
+def _scenario_from_args(args: argparse.Namespace):
+    """The scenario the ``run`` options describe (a named one, or the robot's default)."""
+    from dataclasses import replace
+
+    from ofsmc.scenarios import PAPER_NOISE, default_scenario, get_scenario, override, parse_value
+    from ofsmc.sim import NoiseConfig
+
+    if args.scenario:
+        scn = get_scenario(args.scenario)
+        if args.robot or args.controller or args.velocity or args.params:
+            spec = scn.controller
+            if args.controller:
+                spec = replace(spec, name=args.controller)
+            if args.velocity:
+                spec = replace(spec, velocity=args.velocity)
+            scn = replace(scn, controller=spec, robot=args.robot or scn.robot,
+                          params=args.params or scn.params)
+    else:
+        scn = default_scenario(args.robot or "two_link_planar", args.controller or "aofbsmc",
+                               velocity=args.velocity or "true", params=args.params)
+    sim = scn.sim
+    for name in ("duration", "dt", "substeps", "seed"):
+        if getattr(args, name) is not None:
+            sim = replace(sim, **{name: getattr(args, name)})
+    noise = sim.noise
+    if args.noise is not None:
+        text = args.noise.strip().lower()
+        if text == "paper":
+            noise = PAPER_NOISE
+        elif text == "none":
+            noise = NoiseConfig()
+        else:
+            try:
+                sq, st = (float(x) for x in text.split(","))
+            except ValueError:
+                raise ConfigError(
+                    f"--noise {args.noise!r}: expected 'paper', 'none' or SIGMA_Q,SIGMA_TAU "
+                    "(e.g. 1e-3,0.5)"
+                ) from None
+            noise = NoiseConfig(sigma_q=sq, sigma_tau=st)
+    if args.counts_per_rev is not None:
+        noise = replace(noise, counts_per_rev=args.counts_per_rev)
+    if args.delay is not None:
+        noise = replace(noise, delay=args.delay)
+    scn = replace(scn, sim=replace(sim, noise=noise))
+    for item in args.set:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise ConfigError(f"--set {item!r}: expected FIELD=VALUE")
+        try:
+            scn = override(scn, key.strip(), parse_value(value))
+        except TypeError as err:
+            raise ConfigError(f"--set {item!r}: {err}") from err
+    return scn
+
+
+class ProgressBar:
+    """A one-line text progress bar on stderr (only when stderr is a terminal, unless forced)."""
+
+    def __init__(self, label: str, total_time: float, *, force: bool = False) -> None:
+        self.label = label
+        self.total_time = total_time
+        self.enabled = force or sys.stderr.isatty()
+
+    def __call__(self, k: int, n: int) -> None:
+        if not self.enabled or n == 0:
+            return
+        frac = k / n
+        bar = "#" * int(30 * frac) + "." * (30 - int(30 * frac))
+        sys.stderr.write(f"\r{self.label} [{bar}] {100 * frac:5.1f}% "
+                         f"t = {frac * self.total_time:6.2f} s")
+        if k >= n:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from ofsmc.scenarios import list_scenarios, run_scenario
+
+    if args.list:
+        for name, text in list_scenarios().items():
+            print(f"{name:18s} {text}")
+        return 0
+    scn = _scenario_from_args(args)
+    progress = None if args.json else ProgressBar(scn.name, scn.sim.duration)
+    result = run_scenario(scn, progress=progress)
+    out = Path(args.out) if args.out else Path("out") / f"{scn.name}.npz"
+    path = result.save(out)
+    metrics = result.metrics()
+    plot_path = None
+    if args.plot is not None:
+        from ofsmc.viz import plot_run
+
+        plot_path = plot_run(result, args.plot or path.with_suffix(".png"))
+    if args.json:
+        payload = dict(metrics)
+        payload.update({"scenario": scn.name, "robot": scn.robot,
+                        "controller": result.meta.get("controller"), "out": str(path),
+                        "plot": None if plot_path is None else str(plot_path),
+                        "message": result.message,
+                        "real_time_factor": result.meta.get("real_time_factor"),
+                        "design_warnings": result.meta.get("design", {}).get("warnings", [])})
+        print(json.dumps(_json_safe(payload)))
+    else:
+        _print_metrics(scn, result, metrics)
+        print(f"result: {path}" + (f"   plot: {plot_path}" if plot_path else ""))
+    return 0 if result.status == "ok" else 1
+
+
+def _print_metrics(scn, result, m: dict) -> None:
+    meta = result.meta
+    print(f"{scn.name}: {meta.get('robot')} · {meta.get('controller')} · "
+          f"{scn.sim.duration:g} s at dt = {scn.sim.dt:g} s · seed {scn.sim.seed} · "
+          f"status {result.status}" + (f" at t = {result.t_end:.3f} s" if result.status != "ok"
+                                       else ""))
+    if result.message:
+        print(f"  {result.message}")
+    for w in meta.get("design", {}).get("warnings", []):
+        print(f"  design warning: {w}")
+    names = meta.get("joint_names", [])
+    rows = [("rms e1 [rad]", "rms_error", "{:.4g}"), ("max e1 [rad]", "max_error", "{:.4g}"),
+            (f"rms e1 after {m['transient']:g} s", "rms_error_after", "{:.4g}"),
+            ("rms τ [N·m]", "rms_torque", "{:.4g}"), ("max τ [N·m]", "max_torque", "{:.4g}"),
+            ("chattering [N·m/s]", "chattering", "{:.4g}"),
+            ("saturated", "saturated_fraction", "{:.1%}")]
+    if "rms_velocity_error" in m:
+        rows.append(("rms v̂ error [rad/s]", "rms_velocity_error", "{:.4g}"))
+    width = max(12, *(len(str(n)) for n in names)) if names else 12
+    print("  " + " " * 22 + "".join(f"{str(n)[:width]:>{width + 1}}" for n in names))
+    for label, key, fmt in rows:
+        print(f"  {label:22s}" + "".join(f"{fmt.format(x):>{width + 1}}" for x in m[key]))
+    print(f"  real-time factor {meta.get('real_time_factor', float('nan')):.1f}×")
+
+
+def _json_safe(x):
+    if isinstance(x, dict):
+        return {k: _json_safe(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_json_safe(v) for v in x]
+    if isinstance(x, float) and not np.isfinite(x):
+        return None
+    if isinstance(x, np.floating | np.integer):
+        return _json_safe(x.item())
+    return x
 
 
 def _finite_list(arr: np.ndarray) -> list[float | None]:

@@ -81,7 +81,8 @@ class FilteredSquareWave(Reference):
     The input switches between ``offset + amplitude`` and ``offset − amplitude`` every half
     ``period``, starting high at ``t = 0``; the filter :math:`\omega_n^2 / (s + \omega_n)^2` starts
     at rest at ``offset``. With the step response
-    :math:`s(\tau) = 1 - (1 + \omega\tau)e^{-\omega\tau}` and the input's jumps :math:`\Delta u_k` at :math:`t_k`, exactly
+    :math:`s(\tau) = 1 - (1 + \omega\tau)e^{-\omega\tau}` and the input's
+    jumps :math:`\Delta u_k` at :math:`t_k`, exactly
 
     .. math::
 
@@ -151,13 +152,15 @@ class Sinusoid(Reference):
         for name in ("amplitude", "frequency", "phase", "offset"):
             object.__setattr__(self, name, broadcast_vector(name, getattr(self, name), self.nv))
         require_positive("frequency", self.frequency)
+        w = 2.0 * np.pi * self.frequency
+        object.__setattr__(self, "_w", w)
+        object.__setattr__(self, "_aw", self.amplitude * w)
+        object.__setattr__(self, "_neg_aww", -self.amplitude * w * w)
 
     def __call__(self, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
-        w = 2.0 * np.pi * self.frequency
-        arg = w * t + self.phase
-        s, c = np.sin(arg), np.cos(arg)
-        a = self.amplitude
-        return self.offset + a * s, a * w * c, -a * w * w * s
+        arg = self._w * t + self.phase
+        s = np.sin(arg)
+        return self.offset + self.amplitude * s, self._aw * np.cos(arg), self._neg_aww * s
 
 
 @dataclass(frozen=True)

@@ -91,8 +91,11 @@ class Controller(ABC):
             sig["v_hat"] = v_hat
         tau_cmd = self._control(t, q_measured, q_use, v_use, qd, qd_d, qdd_d)
         tau = self.limit.apply(tau_cmd)
-        if observer is not None and observer.needs_torque:
-            observer.input(tau)
+        if observer is not None:
+            if observer.needs_torque:
+                observer.input(tau)
+            if observer.log_state:
+                sig.update(observer.state())
         sig["tau_cmd"] = tau_cmd
         sig["tau"] = tau
         return tau

@@ -1,9 +1,13 @@
 r"""A design check: is the velocity observer fast enough for the loop, and sane at the period?
 
-The sliding-mode loop's velocity bandwidth is estimated as
+The sliding-mode loop's velocity bandwidth is estimated as the fastest mode of
+:math:`\hat M(q)\dot S = -(\mathcal K + K/\phi) S` over the reference,
 
-.. math:: \omega_c = \max_{q \in \text{reference}} \max_i \frac{\mathcal K_i + K_i/\phi_i}
-          {\lambda_{\min}(\hat M(q))},
+.. math:: \omega_c = \max_{q \in \text{reference}}
+          \lambda_{\max}\big(\hat M(q)^{-1}\,\mathrm{diag}(\mathcal K_i + K_i/\phi_i)\big),
+
+which is :math:`(\mathcal K + K/\phi)/\lambda_{\min}(\hat M)` when the gains are equal on every
+joint (the paper's case) and is not fooled by per-joint gains on a coupled arm.
 
 the linear observer's as its natural frequency :math:`\omega_o = \sqrt{H_2}/\epsilon`. The check
 warns when :math:`\omega_o < \text{margin}\cdot\omega_c` (the observer is slower than the loop it
@@ -74,10 +78,16 @@ def design_check(robot, gains: SMCGains, reference: Reference, dt: float,
     numbers when the observer is too slow or unstable at period ``dt`` [s]."""
     nv = robot.nv
     _, kfb, ksw, phi = gains.vectors(nv)
+    import scipy.linalg
+
     times = np.linspace(0.0, duration, samples)
     qd, _, _ = reference.sample(times)
-    lam_min = min(float(np.linalg.eigvalsh(robot.mass_matrix(q))[0]) for q in qd)
-    wc = float(np.max(kfb + ksw / phi) / lam_min)
+    gain = np.diag(kfb + ksw / phi)
+    lam_min, wc = np.inf, 0.0
+    for q in qd:
+        M = robot.mass_matrix(q)
+        lam_min = min(lam_min, float(np.linalg.eigvalsh(M)[0]))
+        wc = max(wc, float(scipy.linalg.eigh(gain, M, eigvals_only=True)[-1]))
     msgs = []
     wo = rho = None
     if observer is not None:
@@ -88,7 +98,7 @@ def design_check(robot, gains: SMCGains, reference: Reference, dt: float,
         if wo < margin * wc:
             msgs.append(
                 f"observer too slow: its bandwidth √H2/ε = {wo:.1f} rad/s is below the velocity "
-                f"loop's (𝒦 + K/φ)/λ_min(M) = {wc:.1f} rad/s (λ_min(M) = {lam_min:.3g}); "
+                f"loop's λ_max(M⁻¹(𝒦 + K/φ)) = {wc:.1f} rad/s (λ_min(M) = {lam_min:.3g}); "
                 f"decrease ε below {observer.epsilon * wo / (margin * wc):.3g}"
             )
         if rho >= 1.0:
@@ -105,7 +115,8 @@ def design_check(robot, gains: SMCGains, reference: Reference, dt: float,
         )
     report = DesignReport(wc, lam_min, wo, rho, dt, msgs)
     for m in msgs:
-        log.warning(m)
         if warn:
             warnings.warn(m, DesignWarning, stacklevel=2)
+        else:
+            log.info(m)
     return report

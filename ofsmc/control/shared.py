@@ -58,7 +58,7 @@ class SmoothProjection:
 
     lower: FloatArray
     upper: FloatArray
-    delta: float
+    delta: float | FloatArray
 
     def __post_init__(self) -> None:
         lo = np.atleast_1d(np.asarray(self.lower, dtype=float))
@@ -68,22 +68,25 @@ class SmoothProjection:
         if not np.all(lo < hi):
             raise ConfigError(f"projection bounds a={lo} and b={hi} must satisfy a < b")
         require_positive("delta", self.delta)
+        object.__setattr__(self, "delta", np.broadcast_to(
+            np.asarray(self.delta, dtype=float), lo.shape).copy())
         object.__setattr__(self, "lower", lo)
         object.__setattr__(self, "upper", hi)
+        object.__setattr__(self, "_mid", 0.5 * (lo + hi))
+        object.__setattr__(self, "_half", 0.5 * (hi - lo))
         object.__setattr__(self, "_floor", lo - self.delta)
         object.__setattr__(self, "_ceil", hi + self.delta)
 
     def rate(self, theta: FloatArray, psi: FloatArray) -> FloatArray:
         """The projected rate for the unprojected rate ``psi``."""
         lo, hi = self.lower, self.upper
-        above = (theta > hi) & (psi > 0)
-        below = (theta < lo) & (psi < 0)
-        if not (above.any() or below.any()):
+        if np.all(np.abs(theta - self._mid) <= self._half):  # inside: the plain gradient law
             return psi
-        out = psi.copy()
-        out[above] *= 1.0 + (hi - theta)[above] / self.delta
-        out[below] *= 1.0 + (theta - lo)[below] / self.delta
-        return out
+        # Branch-free form of (17): the factor is 1 inside, and shrinks only the outward rate.
+        inv = 1.0 / self.delta
+        up = np.maximum(psi, 0.0) * (1.0 + np.minimum(hi - theta, 0.0) * inv)
+        down = np.minimum(psi, 0.0) * (1.0 + np.minimum(theta - lo, 0.0) * inv)
+        return up + down
 
     def step(self, theta: FloatArray, psi: FloatArray, dt: float) -> FloatArray:
         """One Euler step of ``θ̇ = Proj(θ, Ψ)``, kept in ``[a − δ, b + δ]``."""

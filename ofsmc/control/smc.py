@@ -77,7 +77,7 @@ class AdaptationConfig:
     gamma: float | tuple[float, ...] = 10.0
     lower: float | tuple[float, ...] = -10.0
     upper: float | tuple[float, ...] = 10.0
-    delta: float = 0.5
+    delta: float | tuple[float, ...] = 0.5
     projection: bool = True
 
     def __post_init__(self) -> None:
@@ -96,7 +96,7 @@ class AdaptationConfig:
             proj = SmoothProjection(
                 broadcast_vector("lower", self.lower, p),
                 broadcast_vector("upper", self.upper, p),
-                self.delta,
+                broadcast_vector("delta", self.delta, p),
             )
         return GradientAdaptation(gamma, proj)
 

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -12,9 +12,11 @@ from ofsmc._validation import FloatArray
 __all__ = ["Observer", "ReferenceSample"]
 
 
-@dataclass(frozen=True)
-class ReferenceSample:
-    """The desired trajectory at one sample: ``q_d`` [rad], ``qd_d`` [rad/s], ``qdd_d`` [rad/s²]."""
+class ReferenceSample(NamedTuple):
+    """The desired trajectory at one sample: ``q_d`` [rad], ``qd_d`` [rad/s], ``qdd_d`` [rad/s²].
+
+    A NamedTuple rather than a frozen dataclass: it is built at every control sample.
+    """
 
     q: FloatArray
     qd: FloatArray
@@ -36,6 +38,8 @@ class Observer(ABC):
     """
 
     needs_torque: bool = False
+    #: whether :meth:`state` holds more than (q̂, q̂̇) and should be logged every sample
+    log_state: bool = False
 
     def __init__(self, nv: int, dt: float) -> None:
         self.nv = nv

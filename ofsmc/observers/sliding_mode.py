@@ -52,6 +52,7 @@ class SlidingModeObserver(Observer):
     """Observer (27). The controller sets :attr:`W` and ``Lambda`` before :meth:`input`."""
 
     needs_torque = True
+    log_state = True
 
     def __init__(self, nv: int, dt: float, lam: FloatArray,
                  config: SlidingModeObserverConfig | None = None) -> None:
@@ -99,5 +100,4 @@ class SlidingModeObserver(Observer):
         self.q2 = self.q2 + self.dt * dq2
 
     def state(self) -> dict[str, FloatArray]:
-        return {"e_tilde": self.e_tilde.copy(), "v_comp": self.v_comp.copy(),
-                "q1_hat": self.q1.copy(), "q2_hat": self.q2.copy()}
+        return {"e_tilde": self.e_tilde.copy(), "v_comp": self.v_comp.copy()}

@@ -36,7 +36,18 @@ def inertial_parameters(model: pin.Model) -> FloatArray:
 def set_inertial_parameters(model: pin.Model, pi: FloatArray) -> None:
     """Write ``pi`` (shape ``(10 N,)``) into the model's body inertias."""
     for j in range(1, model.njoints):
-        model.inertias[j] = pin.Inertia.FromDynamicParameters(pi[10 * (j - 1) : 10 * j])
+        block = pi[10 * (j - 1) : 10 * j]
+        if block[0] == 0.0:  # FromDynamicParameters divides by the mass
+            if np.any(block[1:4] != 0.0):
+                raise RobotModelError(
+                    f"joint {model.names[j]!r}: zero mass with a non-zero first moment "
+                    f"{block[1:4]} cannot be a rigid body"
+                )
+            ixx, ixy, iyy, ixz, iyz, izz = block[4:]
+            rot = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+            model.inertias[j] = pin.Inertia(0.0, np.zeros(3), rot)
+            continue
+        model.inertias[j] = pin.Inertia.FromDynamicParameters(block)
 
 
 def check_physical(model: pin.Model, *, what: str = "model") -> None:

@@ -1,0 +1,62 @@
+"""Named experiments as data: the paper's figures and the per-robot defaults."""
+
+from __future__ import annotations
+
+from ofsmc.errors import ConfigError
+from ofsmc.scenarios.base import ReferenceSpec, Scenario, build, override, parse_value, run_scenario
+from ofsmc.scenarios.defaults import auto_spec, default_amplitude_offset
+from ofsmc.scenarios.paper import FIGURES, PAPER_NOISE, PAPER_SCENARIOS
+
+__all__ = [
+    "FIGURES",
+    "PAPER_NOISE",
+    "PAPER_SCENARIOS",
+    "ReferenceSpec",
+    "Scenario",
+    "auto_spec",
+    "build",
+    "default_amplitude_offset",
+    "default_scenario",
+    "get_scenario",
+    "list_scenarios",
+    "override",
+    "parse_value",
+    "run_scenario",
+]
+
+
+def list_scenarios() -> dict[str, str]:
+    """Scenario name → description."""
+    return {name: s.description for name, s in PAPER_SCENARIOS.items()}
+
+
+def get_scenario(name: str) -> Scenario:
+    try:
+        return PAPER_SCENARIOS[name]
+    except KeyError:
+        raise ConfigError(
+            f"unknown scenario {name!r}; expected one of {', '.join(PAPER_SCENARIOS)}"
+        ) from None
+
+
+def default_scenario(robot: str, controller: str = "aofbsmc", *, velocity: str = "true",
+                     params: str | None = None) -> Scenario:
+    """The default experiment on any robot: the paper's AOFBSMC scenario (fig5 without its
+    noise: fig4) on ``two_link_planar``, else the per-robot defaults of
+    :mod:`ofsmc.scenarios.defaults` with the ``masses`` parameterization."""
+    from dataclasses import replace
+
+    from ofsmc.control import ControllerSpec
+
+    if robot == "two_link_planar" and params in (None, "masses"):
+        base = PAPER_SCENARIOS["fig4"]
+        spec = replace(base.controller, name=controller, velocity=velocity)
+        if controller not in ("asmc", "aofbsmc", "smo-asmc"):
+            spec = replace(spec, theta_hat=None)  # a fixed model: the URDF's, not θ̂(0) = 0
+        return replace(base, name=f"{robot}-{spec.label}", controller=spec,
+                       description=f"paper settings, {spec.label}")
+    spec = ControllerSpec(name=controller, velocity=velocity)
+    return Scenario(
+        name=f"{robot}-{spec.label}", description=f"per-robot defaults, {spec.label}",
+        robot=robot, params=params or "masses", controller=spec,
+        reference=ReferenceSpec(kind="square", amplitude=None, offset=None), auto=True)

@@ -1,0 +1,68 @@
+"""Matplotlib figures of runs: tracking, error and torque per joint (the paper's layout)."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+
+__all__ = ["figure", "plot_run", "save_figure"]
+
+
+def figure(*args, **kwargs):
+    """A new Matplotlib figure on the Agg backend (no display needed)."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    return plt.figure(*args, **kwargs)
+
+
+def save_figure(fig, path: str | Path, dpi: int = 110) -> Path:
+    """Save atomically (temporary file, then rename) and close the figure."""
+    import matplotlib.pyplot as plt
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".png", dir=path.parent)
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=dpi)
+        os.replace(tmp, path)
+    finally:
+        Path(tmp).unlink(missing_ok=True)
+        plt.close(fig)
+    return path
+
+
+def plot_run(result, path: str | Path, *, joints: Sequence[int] | None = None,
+             title: str | None = None) -> Path:
+    """Tracking (desired dashed, output solid), error and torque for each joint, as a PNG."""
+    s = result.signals
+    nv = s["q"].shape[1]
+    joints = list(range(min(nv, 7))) if joints is None else list(joints)
+    names = result.meta.get("joint_names") or [f"joint {j + 1}" for j in range(nv)]
+    fig = figure(figsize=(3.0 * len(joints) + 0.5, 6.6))
+    axes = fig.subplots(3, len(joints), squeeze=False, sharex=True)
+    t = s["t"]
+    for c, j in enumerate(joints):
+        ax = axes[0, c]
+        ax.plot(t, s["q_d"][:, j], "k--", lw=1.0, label="desired")
+        ax.plot(t, s["q"][:, j], "C0", lw=1.0, label="output")
+        ax.set_title(str(names[j]), fontsize=9)
+        axes[1, c].plot(t, s["q"][:, j] - s["q_d"][:, j], "C3", lw=0.8)
+        axes[2, c].plot(t, s["tau"][:, j], "C2", lw=0.6)
+        axes[2, c].set_xlabel("t [s]")
+    axes[0, 0].set_ylabel("q [rad]")
+    axes[1, 0].set_ylabel("e1 [rad]")
+    axes[2, 0].set_ylabel("τ [N·m]")
+    axes[0, 0].legend(fontsize=7, loc="best")
+    status = "" if result.status == "ok" else f" — {result.status} at t = {result.t_end:.3f} s"
+    fig.suptitle((title or f"{result.meta.get('robot', '')} · "
+                  f"{result.meta.get('controller', '')}") + status, fontsize=10)
+    fig.tight_layout()
+    return save_figure(fig, path)
+
+
