@@ -193,8 +193,8 @@ def simulate(plant_robot, controller: Controller, config: SimConfig | None = Non
         message = f"interrupted by the user at t = {k * dt:.4f} s"
         log.warning(message)
     wall = time.perf_counter() - wall0
-    if progress is not None:
-        progress(k_done, n)
+    if progress is not None and status != "interrupted":
+        progress(n, n)
 
     signals_out = {"t": t_log[:k_done]}
     signals_out.update({name: arr[:k_done] for name, arr in logs.items()})

@@ -27,8 +27,8 @@ def compute_metrics(result, transient: float | None = None) -> dict[str, Any]:
     """Per joint: RMS and max |e1| [rad] over the whole run and after ``transient`` [s], RMS and
     max |τ| [N·m], chattering index Σ|τ_k − τ_{k−1}| / T [N·m/s], RMS velocity-estimation error
     [rad/s] (with an observer), the fraction of samples saturated; and whether V is
-    non-increasing where it is logged. τ is the torque the controller applies (saturated)."""
-    transient = DEFAULT_TRANSIENT if transient is None else transient
+    non-increasing where it is logged. τ is the torque the controller applies (saturated).
+    The default transient is 1 s, or a quarter of a shorter run."""
     s = result.signals
     t = s["t"]
     e = s["q"] - s["q_d"]
@@ -36,6 +36,8 @@ def compute_metrics(result, transient: float | None = None) -> dict[str, Any]:
     n = t.size
     dt = float(result.meta.get("dt", t[1] - t[0] if n > 1 else 1.0))
     duration = n * dt
+    if transient is None:  # 1 s, or a quarter of a shorter run
+        transient = min(DEFAULT_TRANSIENT, 0.25 * float(result.meta.get("duration", duration)))
     after = t >= transient
     out: dict[str, Any] = {
         "status": result.status,
