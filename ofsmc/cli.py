@@ -54,6 +54,12 @@ def get_argument_parser() -> argparse.ArgumentParser:
                    help="also write a PNG of tracking, error and torque (default: beside --out)")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("paper", help="reproduce the paper: Figs 1–11, claims.json, claims.md")
+    p.add_argument("--out", default="out/paper", help="output folder (default out/paper)")
+    p.add_argument("--duration", type=float, help="shorten every run [s] (default: 20 s)")
+    p.add_argument("--no-results", action="store_true", help="do not save the result files")
+    p.set_defaults(func=cmd_paper)
     return parser
 
 
@@ -201,6 +207,30 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 0 if result.status == "ok" else 1
 
 
+def cmd_paper(args: argparse.Namespace) -> int:
+    import time
+
+    from ofsmc.scenarios.claims import CLAIM_RUNS
+    from ofsmc.scenarios.reproduce import write_paper
+
+    t0 = time.perf_counter()
+    done = []
+
+    def report(name: str, res, seconds: float) -> None:
+        done.append(name)
+        print(f"[{len(done):2d}/{len(CLAIM_RUNS)}] {name:18s} {res.status:9s} "
+              f"t_end {res.t_end:6.2f} s  ({seconds:4.1f} s)", flush=True)
+
+    out = write_paper(args.out, duration=args.duration, save_results=not args.no_results,
+                      report=report)
+    print(f"\nclaims ({args.out}/claims.json, claims.md):")
+    for c in out["claims"]:
+        print(f"  {c.id:3s} {'holds' if c.holds else 'DOES NOT HOLD':14s} {c.claim}")
+        print(f"      {c.measured}")
+    print(f"\n{len(out['figures'])} figures in {args.out}/  ({time.perf_counter() - t0:.0f} s)")
+    return 0
+
+
 def _print_metrics(scn, result, m: dict) -> None:
     meta = result.meta
     print(f"{scn.name}: {meta.get('robot')} · {meta.get('controller')} · "
@@ -243,8 +273,16 @@ def _finite_list(arr: np.ndarray) -> list[float | None]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    import logging
+
     parser = get_argument_parser()
     args = parser.parse_args(argv)
+    root = logging.getLogger("ofsmc")
+    if not root.handlers:  # the application, not the library, decides where messages go
+        handler = logging.StreamHandler(sys.stderr)
+        handler.setFormatter(logging.Formatter("ofsmc: %(message)s"))
+        root.addHandler(handler)
+        root.setLevel(logging.WARNING)
     try:
         return int(args.func(args))
     except OfsmcError as err:

@@ -10,7 +10,8 @@ with :math:`\tilde e = \hat q_1 - q`, :math:`\hat s = (\hat q_2 - \dot q_d) + \L
 :math:`W = -(\hat M(q)\Lambda + \hat C(q, \dot q_r) + \mathcal K)` (given by the controller, which
 owns θ̂), and the compensation :math:`v = \psi\,\mathrm{sgn}(\tilde e)`,
 :math:`\psi = \alpha_1|\hat q_2|^2 + 2\alpha_1|\hat q_2|\lambda_{1o} + \lambda_{1o}^2 + \alpha_2
-+ \alpha_3|\tau|`, which can be switched off (the paper reports the loop escapes with it).
++ \alpha_3|\tau|`, which can be switched off (the paper reports the loop escapes with it); v is
+computed and logged either way, so its discontinuity can be seen.
 Discontinuous, so integrated by explicit Euler at the sample period, as a fixed-step Simulink
 model would.
 """
@@ -87,15 +88,15 @@ class SlidingModeObserver(Observer):
         c = self.config
         sgn = np.sign(self.e_tilde)
         s_hat = self.s_hat()
-        if c.compensation:
-            n2 = float(np.linalg.norm(self.q2))
-            psi = (c.alpha1 * n2 * n2 + 2 * c.alpha1 * n2 * c.lambda1o + c.lambda1o**2
-                   + c.alpha2 + c.alpha3 * float(np.linalg.norm(tau)))
-            self.v_comp = psi * sgn
-        else:
-            self.v_comp = np.zeros(self.nv)
+        # v is always computed (and logged); it enters the observer only with compensation
+        n2 = float(np.linalg.norm(self.q2))
+        psi = (c.alpha1 * n2 * n2 + 2 * c.alpha1 * n2 * c.lambda1o + c.lambda1o**2
+               + c.alpha2 + c.alpha3 * float(np.linalg.norm(tau)))
+        self.v_comp = psi * sgn
         dq1 = self.q2 - c.gamma1o * self.e_tilde - c.lambda1o * sgn
-        dq2 = -c.lambda2o * sgn - self.W @ s_hat + self.W @ (c.lambda1o * sgn) + self.v_comp
+        dq2 = -c.lambda2o * sgn - self.W @ s_hat + self.W @ (c.lambda1o * sgn)
+        if c.compensation:
+            dq2 = dq2 + self.v_comp
         self.q1 = self.q1 + self.dt * dq1
         self.q2 = self.q2 + self.dt * dq2
 

@@ -162,6 +162,8 @@ def simulate(plant_robot, controller: Controller, config: SimConfig | None = Non
     signals = controller.signals
     wall0 = time.perf_counter()
     k = 0
+    errstate = np.errstate(over="ignore", invalid="ignore")  # divergence is a status, not noise
+    errstate.__enter__()
     try:
         for k in range(n):
             t = k * dt
@@ -192,6 +194,8 @@ def simulate(plant_robot, controller: Controller, config: SimConfig | None = Non
         status, k_done = "interrupted", k
         message = f"interrupted by the user at t = {k * dt:.4f} s"
         log.warning(message)
+    finally:
+        errstate.__exit__(None, None, None)
     wall = time.perf_counter() - wall0
     if progress is not None and status != "interrupted":
         progress(n, n)

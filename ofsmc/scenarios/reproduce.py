@@ -1,0 +1,82 @@
+"""``ofsmc paper``: run the paper's scenarios, draw Figs 1–11 and measure every claim."""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from ofsmc.scenarios.base import run_scenario
+from ofsmc.scenarios.claims import CLAIM_RUNS, claims_markdown, evaluate_claims
+from ofsmc.scenarios.paper import PAPER_SCENARIOS
+
+__all__ = ["run_paper_scenarios", "write_paper", "write_text_atomic"]
+
+
+def write_text_atomic(path: Path, text: str) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
+    with os.fdopen(fd, "w") as fh:
+        fh.write(text)
+    os.replace(tmp, path)
+    return path
+
+
+def run_paper_scenarios(*, duration: float | None = None,
+                        report: Callable[[str, Any, float], None] | None = None
+                        ) -> dict[str, Any]:
+    """Results of every scenario the figures and claims need (``duration`` shortens them)."""
+    runs = {}
+    for name in CLAIM_RUNS:
+        scn = PAPER_SCENARIOS[name]
+        if duration is not None:
+            scn = replace(scn, sim=replace(scn.sim, duration=duration))
+        t0 = time.perf_counter()
+        runs[name] = run_scenario(scn)
+        if report is not None:
+            report(name, runs[name], time.perf_counter() - t0)
+    return runs
+
+
+def write_paper(out: str | Path, *, duration: float | None = None, save_results: bool = True,
+                report: Callable[[str, Any, float], None] | None = None) -> dict[str, Any]:
+    """Write ``fig1.png`` … ``fig11.png``, ``claims.json``, ``claims.md`` (and the result files)
+    to ``out``; return ``{"figures": [...], "claims": [...], "runs": {...}}``."""
+    from ofsmc.viz.paper_figures import (
+        PAPER_CAPTIONS,
+        disturbance_figure,
+        observer_comparison_figure,
+        smo_figure,
+        tracking_figure,
+    )
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    runs = run_paper_scenarios(duration=duration, report=report)
+    figs = []
+    for fig in ("fig1", "fig3", "fig4", "fig5"):
+        figs.append(tracking_figure(runs[fig], out / f"{fig}.png",
+                                    f"Fig. {fig[3:]}: {PAPER_CAPTIONS[fig]}"))
+    figs.append(disturbance_figure(runs["fig3"], out / "fig2.png",
+                                   f"Fig. 2: {PAPER_CAPTIONS['fig2']}"))
+    figs.append(observer_comparison_figure(runs["fig6"], runs["fig6-model-4"],
+                                           runs["fig6-model-0"], out / "fig6.png",
+                                           f"Fig. 6: {PAPER_CAPTIONS['fig6']}"))
+    for k in range(7, 12):
+        name = f"fig{k}"
+        figs.append(smo_figure(runs["fig7"], name, out / f"{name}.png",
+                               f"Fig. {k}: {PAPER_CAPTIONS[name]}"))
+    claims = evaluate_claims(runs)
+    write_text_atomic(out / "claims.json",
+                      json.dumps([{"id": c.id, "claim": c.claim, "measured": c.measured,
+                                   "holds": c.holds} for c in claims], indent=2) + "\n")
+    write_text_atomic(out / "claims.md", claims_markdown(claims))
+    if save_results:
+        for name, res in runs.items():
+            res.save(out / "runs" / f"{name}.npz")
+    return {"figures": sorted(str(p) for p in figs), "claims": claims, "runs": runs}

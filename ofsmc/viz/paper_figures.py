@@ -1,0 +1,125 @@
+"""The paper's figures, laid out like the paper: desired dashed, output solid, torque below."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ofsmc.viz.plots import figure, save_figure
+
+__all__ = [
+    "PAPER_CAPTIONS",
+    "disturbance_figure",
+    "observer_comparison_figure",
+    "smo_figure",
+    "tracking_figure",
+]
+
+PAPER_CAPTIONS = {
+    "fig1": "ASMC, true velocity, no noise, θ̂(0) = 0",
+    "fig2": "Disturbance levels: measurement noise on q and input noise on τ",
+    "fig3": "ASMC on differentiated noisy position, θ̂(0) = (2, 2), Γ = I",
+    "fig4": "AOFBSMC (linear observer, ε = 0.01), no noise",
+    "fig5": "AOFBSMC (linear observer, ε = 0.01) with noise",
+    "fig6": "AOFBSMC: linear observer (9) solid, model-based (26) dashed",
+    "fig7": "SMO: position estimation error ẽ1 of joint 1",
+    "fig8": "SMO: velocity estimation error of joint 1",
+    "fig9": "SMO: derivative of the position estimation error of joint 1",
+    "fig10": "SMO: compensation term v1",
+    "fig11": "SMO-ASMC: estimate θ̂1 (true value dashed)",
+}
+
+
+def _status(res) -> str:
+    return "" if res.status == "ok" else f" — {res.status} at t = {res.t_end:.2f} s"
+
+
+def tracking_figure(res, path: str | Path, title: str) -> Path:
+    s = res.signals
+    fig = figure(figsize=(8.5, 5.2))
+    axes = fig.subplots(2, 2, sharex=True)
+    for j in range(2):
+        ax = axes[0, j]
+        ax.plot(s["t"], s["q_d"][:, j], "k--", lw=1.0, label="desired")
+        ax.plot(s["t"], s["q"][:, j], "C0", lw=1.0, label="output")
+        ax.set_title(f"joint {j + 1}", fontsize=9)
+        ax.set_ylabel("q [rad]")
+        axes[1, j].plot(s["t"], s["tau"][:, j], "C2", lw=0.6)
+        axes[1, j].set_ylabel("τ [N·m]")
+        axes[1, j].set_xlabel("t [s]")
+    axes[0, 0].legend(fontsize=7)
+    fig.suptitle(title + _status(res), fontsize=10)
+    fig.tight_layout()
+    return save_figure(fig, path)
+
+
+def disturbance_figure(res, path: str | Path, title: str) -> Path:
+    s = res.signals
+    fig = figure(figsize=(8.5, 5.2))
+    axes = fig.subplots(2, 2, sharex=True)
+    wq = s["q_meas"] - s["q"]
+    wt = s["tau_applied"] - s["tau"]
+    for j in range(2):
+        axes[0, j].plot(s["t"], wq[:, j] * 1e3, "C0", lw=0.3)
+        axes[0, j].set_ylabel("w on q [mrad]")
+        axes[0, j].set_title(f"joint {j + 1}: σ = {wq[:, j].std() * 1e3:.2g} mrad, "
+                             f"{wt[:, j].std():.2g} N·m", fontsize=9)
+        axes[1, j].plot(s["t"], wt[:, j], "C1", lw=0.3)
+        axes[1, j].set_ylabel("w on τ [N·m]")
+        axes[1, j].set_xlabel("t [s]")
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    return save_figure(fig, path)
+
+
+def observer_comparison_figure(linear, model4, model0, path: str | Path, title: str) -> Path:
+    fig = figure(figsize=(9.0, 8.0))
+    axes = fig.subplots(4, 2, sharex=True)
+    for c, (model, label) in enumerate(((model4, "θ̂_obs = θ − 4"), (model0, "θ̂_obs = θ"))):
+        for r, (key, j, ylabel) in enumerate((("e", 0, "(a) e1, joint 1 [rad]"),
+                                              ("e", 1, "(b) e1, joint 2 [rad]"),
+                                              ("tau", 0, "(c) τ1 [N·m]"),
+                                              ("tau", 1, "(d) τ2 [N·m]"))):
+            ax = axes[r, c]
+            for res, style in ((linear, "C0-"), (model, "C3--")):
+                s = res.signals
+                y = s["q"][:, j] - s["q_d"][:, j] if key == "e" else s["tau"][:, j]
+                ax.plot(s["t"], y, style, lw=0.8)
+            if c == 0:
+                ax.set_ylabel(ylabel, fontsize=8)
+            if r == 0:
+                ax.set_title(label + _status(model), fontsize=9)
+        axes[3, c].set_xlabel("t [s]")
+    axes[0, 0].legend(["linear (9)", "model-based (26)"], fontsize=7)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    return save_figure(fig, path)
+
+
+def smo_figure(res, which: str, path: str | Path, title: str) -> Path:
+    s = res.signals
+    t = s["t"]
+    fig = figure(figsize=(7.0, 3.4))
+    ax = fig.subplots()
+    if which == "fig7":
+        ax.plot(t, s["e_tilde"][:, 0], "C0", lw=0.6)
+        ax.set_ylabel("ẽ1 = q̂1 − q1 [rad]")
+    elif which == "fig8":
+        ax.plot(t, s["v_hat"][:, 0] - s["v"][:, 0], "C1", lw=0.6)
+        ax.set_ylabel("q̂̇1 − q̇1 [rad/s]")
+    elif which == "fig9":
+        ax.plot(t[1:], np.diff(s["e_tilde"][:, 0]) / res.meta["dt"], "C2", lw=0.4)
+        ax.set_ylabel("dẽ1/dt [rad/s]")
+    elif which == "fig10":
+        ax.plot(t, s["v_comp"][:, 0], "C3", lw=0.4)
+        ax.set_ylabel("v1")
+    elif which == "fig11":
+        ax.plot(t, s["theta_hat"][:, 0], "C0", lw=1.0, label="θ̂1")
+        ax.axhline(res.meta["theta_true"][0], color="k", ls="--", lw=1.0, label="θ1")
+        ax.set_ylabel("θ̂1")
+        ax.legend(fontsize=7)
+    ax.set_xlabel("t [s]")
+    fig.suptitle(title + _status(res), fontsize=10)
+    fig.tight_layout()
+    return save_figure(fig, path)

@@ -1,0 +1,128 @@
+"""The paper's claims, measured on its scenarios (8 s instead of 20 s, every other pinned value
+kept) and asserted as relations between runs; claims that do not reproduce are pinned as such."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ofsmc.cli import main
+from ofsmc.scenarios import PAPER_SCENARIOS
+from ofsmc.scenarios.claims import evaluate_claims
+from ofsmc.scenarios.reproduce import run_paper_scenarios
+
+
+@pytest.fixture(scope="module")
+def runs():
+    return run_paper_scenarios(duration=8.0)
+
+
+@pytest.fixture(scope="module")
+def claims(runs):
+    return {c.id: c for c in evaluate_claims(runs)}
+
+
+def m(res):
+    return res.metrics()
+
+
+def test_pinned_values_are_spec_section_4() -> None:
+    fig5 = PAPER_SCENARIOS["fig5"]
+    c = fig5.controller
+    assert (c.gains.k_feedback, c.gains.k_switch, c.gains.phi, c.gains.lam) == (125, 15, 0.7, 5)
+    assert (c.adaptation.gamma, c.adaptation.lower, c.adaptation.upper, c.adaptation.delta) == \
+        (10, -10, 10, 0.5)
+    assert (c.observer.H1, c.observer.H2, c.observer.epsilon) == (1, 1, 0.01)
+    assert fig5.theta_true == (10, 10) and c.theta_hat == (0, 0) and c.tau_max == 300
+    assert (fig5.sim.noise.sigma_q, fig5.sim.noise.sigma_tau, fig5.sim.dt) == (1e-3, 0.5, 1e-3)
+    assert PAPER_SCENARIOS["fig3"].controller.theta_hat == (2, 2)
+    assert PAPER_SCENARIOS["fig3"].controller.adaptation.gamma == 1
+    assert PAPER_SCENARIOS["eps-0.05"].controller.observer.epsilon == 0.05
+    assert PAPER_SCENARIOS["fig6"].controller.observer.epsilon == 0.1
+
+
+def test_claim_1_asmc_tracks(runs, claims) -> None:
+    r = m(runs["fig1"])
+    assert runs["fig1"].status == "ok"
+    assert max(r["max_error_after"]) < 0.05 and claims["1"].holds
+
+
+def test_claim_2_noise_blows_up_asmc_effort_and_chattering(runs, claims) -> None:
+    a, b = m(runs["fig1"]), m(runs["fig3"])
+    assert np.all(np.array(b["rms_torque"]) > 2 * np.array(a["rms_torque"]))
+    assert np.all(np.array(b["chattering"]) > 100 * np.array(a["chattering"]))
+    assert claims["2"].holds
+
+
+def test_claim_3_aofbsmc_like_asmc_without_noise(runs, claims) -> None:
+    a, b = m(runs["fig1"]), m(runs["fig4"])
+    np.testing.assert_allclose(b["rms_error"], a["rms_error"], rtol=0.2)
+    np.testing.assert_allclose(b["rms_torque"], a["rms_torque"], rtol=0.2)
+    assert claims["3"].holds
+
+
+def test_claim_4_aofbsmc_beats_asmc_under_noise(runs, claims) -> None:
+    a, b = m(runs["fig3"]), m(runs["fig5"])
+    assert np.all(np.array(b["rms_error"]) < 0.5 * np.array(a["rms_error"]))
+    assert np.all(np.array(b["rms_torque"]) < 0.5 * np.array(a["rms_torque"]))
+    assert np.all(np.array(b["chattering"]) < 0.1 * np.array(a["chattering"]))
+    assert claims["4"].holds
+
+
+def test_claim_5a_linear_observer_tracks_better_but_not_with_less_effort(runs, claims) -> None:
+    """Reproduces in error, not in effort: the model-based observer with θ̂_obs = θ − 4 tracks
+    worse, but the linear observer's (H = 20, ε = 0.1) ringing costs more torque."""
+    lin, mod = m(runs["fig6"]), m(runs["fig6-model-4"])
+    assert np.all(np.array(lin["rms_error"]) < np.array(mod["rms_error"]))
+    assert np.all(np.array(lin["rms_torque"]) > np.array(mod["rms_torque"]))
+    assert not claims["5a"].holds
+
+
+def test_claim_5b_exact_model_observer_is_not_worse(runs, claims) -> None:
+    """Does not reproduce: with an exact observer model, model-based tracks better."""
+    lin, mod = m(runs["fig6"]), m(runs["fig6-model-0"])
+    assert np.array(mod["rms_error"])[1] < np.array(lin["rms_error"])[1]
+    assert not claims["5b"].holds
+
+
+def test_claim_6_smo(runs, claims) -> None:
+    smo, comp = runs["fig7"], runs["smo-compensated"]
+    e = smo.signals["e_tilde"][:, 0]
+    assert np.abs(e).max() > 0 and np.sum(np.diff(np.sign(e)) != 0) > 100
+    assert claims["6a"].holds and claims["6b"].holds and claims["6c"].holds
+    # with the compensation term the loop escapes at once, without it only later
+    assert comp.status == "diverged" and comp.t_end < 1.0
+    assert smo.t_end > comp.t_end
+    assert claims["6e"].holds
+    # θ̂1 does not drift before the escape (it starts at the true value, as pinned)
+    assert not claims["6d"].holds
+
+
+def test_claim_7_lyapunov(runs, claims) -> None:
+    assert claims["7"].holds
+    assert claims["7"].numbers["max_increase_saturated"] > claims["7"].numbers[
+        "max_increase_unsaturated"]
+
+
+def test_claim_8_eps_005_is_too_slow(runs, claims) -> None:
+    free, limited, ok = runs["eps-0.05-nolimit"], runs["eps-0.05"], runs["fig4"]
+    assert free.status == "diverged" and free.t_end < 8.0
+    assert limited.status == "ok"
+    assert min(m(limited)["rms_error"]) > 5 * max(m(ok)["rms_error"])
+    assert limited.meta["design"]["warnings"] and not ok.meta["design"]["warnings"]
+    assert not claims["8"].holds
+
+
+def test_paper_command_writes_figures_and_claims(tmp_path: Path, capsys) -> None:
+    code = main(["paper", "--out", str(tmp_path), "--duration", "2", "--no-results"])
+    assert code == 0
+    for k in range(1, 12):
+        png = tmp_path / f"fig{k}.png"
+        assert png.is_file() and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    data = json.loads((tmp_path / "claims.json").read_text())
+    assert {c["id"] for c in data} >= {"1", "2", "3", "4", "5a", "5b", "6a", "6e", "7", "8"}
+    assert all(set(c) == {"id", "claim", "measured", "holds"} for c in data)
+    assert (tmp_path / "claims.md").read_text().startswith("| id | claim |")
