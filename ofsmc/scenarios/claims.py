@@ -145,6 +145,7 @@ def claim_6(smo, compensated) -> list[Claim]:
     early = dev[t[valid] <= 1.0]
     late_drift = float(dev[-1]) if dev.size else 0.0
     t_last = float(t[valid][-1]) if valid.any() else 0.0
+    escape = float(np.abs(s["theta_hat"][:, 0] - true1).max())
     out = [
         Claim("6a", "The SMO's position error ẽ1 is not zero and switches (Fig 7)",
               f"max |ẽ1| = {np.abs(e).max():.3g} rad, {changes} sign changes in "
@@ -162,9 +163,9 @@ def claim_6(smo, compensated) -> list[Claim]:
         Claim("6d", "θ̂1 approaches its true value and then drifts without projection (Fig 11)",
               f"θ̂(0) = θ here (pinned), so the approach is trivial; |θ̂1 − θ1| ≤ "
               f"{early.max() if early.size else 0:.3g} in the first second and "
-              f"{late_drift:.3g} at t = {t_last:.2f} s, {float(np.abs(s['theta_hat'][:, 0] - true1).max()):.3g} "
-              "during the escape; rule: the error at the end of the pre-escape window is larger "
-              "than in the first second (a drift)",
+              f"{late_drift:.3g} at t = {t_last:.2f} s, {escape:.3g} during the escape; "
+              "rule: the error at the end of the pre-escape window is larger than in the first "
+              "second (a drift)",
               bool(early.size and late_drift > early.max()),
               {"early_max": float(early.max()) if early.size else 0.0, "late": late_drift}),
         Claim("6e", "Injecting the discontinuous compensation v makes the loop escape",
@@ -225,6 +226,6 @@ def evaluate_claims(runs: dict[str, Any]) -> list[Claim]:
 def claims_markdown(claims: list[Claim]) -> str:
     lines = ["| id | claim | measured | holds |", "|---|---|---|---|"]
     for c in claims:
-        lines.append(f"| {c.id} | {c.claim} | {c.measured.replace('|', '/')} | "
+        lines.append(f"| {c.id} | {c.claim} | {c.measured.replace('|', chr(92) + '|')} | "
                      f"{'yes' if c.holds else '**no**'} |")
     return "\n".join(lines) + "\n"
