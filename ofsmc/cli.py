@@ -60,6 +60,17 @@ def get_argument_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, help="shorten every run [s] (default: 20 s)")
     p.add_argument("--no-results", action="store_true", help="do not save the result files")
     p.set_defaults(func=cmd_paper)
+
+    p = sub.add_parser("replay", help="replay result files in meshcat (live, or --html)")
+    p.add_argument("files", nargs="+", metavar="FILE",
+                   help="result files (.npz); several are drawn side by side")
+    p.add_argument("--html", metavar="OUT", help="write a self-contained HTML instead of serving")
+    p.add_argument("--speed", type=float, default=1.0, help="playback speed (default 1)")
+    p.add_argument("--fps", type=float, default=30.0, help="display frame rate (default 30)")
+    p.add_argument("--no-ghost", action="store_true", help="do not draw the desired-path ghost")
+    p.add_argument("--loops", type=int, default=0,
+                   help="live: play this many times, then exit (default: until Ctrl-C)")
+    p.set_defaults(func=cmd_replay)
     return parser
 
 
@@ -228,6 +239,28 @@ def cmd_paper(args: argparse.Namespace) -> int:
         print(f"  {c.id:3s} {'holds' if c.holds else 'DOES NOT HOLD':14s} {c.claim}")
         print(f"      {c.measured}")
     print(f"\n{len(out['figures'])} figures in {args.out}/  ({time.perf_counter() - t0:.0f} s)")
+    return 0
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    from ofsmc.sim import load_result
+    from ofsmc.viz.replay import replay_live, write_html
+
+    results = [load_result(f) for f in args.files]
+    if args.html:
+        path = write_html(results, args.html, fps=args.fps, speed=args.speed,
+                          ghost=not args.no_ghost)
+        print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB); open it in a browser")
+        return 0
+
+    def show(url: str) -> None:
+        print(f"meshcat viewer: {url}", flush=True)
+
+    try:
+        replay_live(results, fps=args.fps, speed=args.speed, ghost=not args.no_ghost,
+                    loops=args.loops if args.loops > 0 else 10**9, on_url=show)
+    except KeyboardInterrupt:
+        print("stopped")
     return 0
 
 

@@ -61,10 +61,10 @@ def load_robot(
         raise RobotModelError(f"{src.urdf}: every joint is locked; nothing is left to control")
     check_physical(model, what=str(src.urdf))
 
-    def visual_factory() -> pin.GeometryModel:
+    def visual_factory(kind: pin.GeometryType = pin.GeometryType.VISUAL) -> pin.GeometryModel:
         dirs = [str(d) for d in src.package_dirs]
         try:
-            geom = pin.buildGeomFromUrdf(full_model, str(src.urdf), pin.GeometryType.VISUAL, dirs)
+            geom = pin.buildGeomFromUrdf(full_model, str(src.urdf), kind, package_dirs=dirs)
         except Exception as err:  # Pinocchio raises plain ValueError/RuntimeError
             raise RobotLoadError(
                 f"{src.urdf}: visual meshes could not be loaded ({err}); pass the folder holding "

@@ -114,6 +114,7 @@ class Robot:
         self.joint_names: tuple[str, ...] = tuple(model.names[j] for j in range(1, model.njoints))
         self._visual_factory = visual_factory
         self._visual: Any = None
+        self._collision: Any = None
         self._neutral = pin.neutral(model)
         # A gravity-free twin for the 2-call Slotine–Li polarization (see _full_regressor).
         self._model_nog = model.copy()
@@ -375,6 +376,15 @@ class Robot:
                 raise RobotModelError(f"{self.name}: no visual model is available")
             self._visual = self._visual_factory()
         return self._visual
+
+    @property
+    def collision_model(self) -> Any:
+        """Pinocchio ``GeometryModel`` of the collision shapes (often lighter meshes)."""
+        if self._collision is None:
+            if self._visual_factory is None:
+                raise RobotModelError(f"{self.name}: no collision model is available")
+            self._collision = self._visual_factory(pin.GeometryType.COLLISION)
+        return self._collision
 
     def end_effector_frame(self) -> str:
         """Name of the frame at the end of the chain (the last body's last frame)."""

@@ -1,0 +1,362 @@
+"""Visual replay of results in meshcat: live (a local meshcat server) or as a self-contained
+HTML file with the animation (looping, meshcat's timeline controls), no server needed.
+
+The robot is drawn with its visual meshes (simple shapes for the built-in planar robots); a
+translucent "ghost" follows the desired trajectory and the end effector's actual and desired
+paths are drawn as lines. Several results are drawn side by side, offset along y.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import tempfile
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ofsmc.errors import OfsmcError, RobotLoadError
+
+__all__ = [
+    "RecordingViewer",
+    "ReplayError",
+    "frame_indices",
+    "replay_live",
+    "robot_of",
+    "write_html",
+]
+
+log = logging.getLogger(__name__)
+
+GHOST_COLOR = np.array([0.25, 0.55, 1.0, 0.3])
+PATH_COLOR = 0xE8731A
+DESIRED_COLOR = 0x3A7BD5
+LOOP = 1_000_000  # repetitions of the HTML animation: effectively forever
+
+
+class ReplayError(OfsmcError, RuntimeError):
+    """The replay cannot be built (meshcat missing, robot not found, ...)."""
+
+
+def _meshcat():
+    try:
+        import meshcat
+        import meshcat.geometry
+    except ImportError as err:  # pragma: no cover - meshcat is a dependency
+        raise ReplayError("meshcat is not installed: `pip install meshcat`") from err
+    import meshcat
+
+    return meshcat
+
+
+def robot_of(result):
+    """Load the robot a result was computed on (its name, else its URDF path).
+
+    Raises:
+        RobotLoadError: the robot cannot be found (the message names what was tried).
+    """
+    from ofsmc.robot import load_robot
+    from ofsmc.robot.sources import known_robots
+
+    meta = result.meta
+    name, source = meta.get("robot"), meta.get("robot_source")
+    lock = meta.get("locked") or {}
+    tried = []
+    for candidate in ([name] if name in known_robots() else []) + ([source] if source else []):
+        try:
+            robot = load_robot(candidate, lock=lock)
+        except OfsmcError as err:
+            tried.append(f"{candidate}: {err}")
+            continue
+        if robot.nv != result.nv:
+            tried.append(f"{candidate}: has {robot.nv} joints, the result {result.nv}")
+            continue
+        return robot
+    raise RobotLoadError(
+        f"the result's robot {name!r} cannot be found"
+        + ("; tried " + "; ".join(tried) if tried else " (no robot name or URDF in the result)")
+    )
+
+
+def frame_indices(t: np.ndarray, fps: float, speed: float) -> np.ndarray:
+    """Sample indices for display frames at ``fps`` [1/s] played at ``speed`` × real time."""
+    if t.size == 0:
+        return np.zeros(0, dtype=int)
+    dt = float(t[1] - t[0]) if t.size > 1 else 1.0
+    times = np.arange(0.0, float(t[-1]) + 1e-12, speed / fps)
+    return np.minimum(np.round(times / dt).astype(int), t.size - 1)
+
+
+@dataclass
+class _Drawn:
+    """One robot in the scene: its visualizers (actual and ghost) and its data."""
+
+    robot: Any
+    viz: Any
+    ghost: Any | None
+    root: str
+
+
+class RecordingViewer:
+    """A meshcat "window" that records commands instead of sending them to a server, so that
+    a self-contained HTML can be written without starting one."""
+
+    def __init__(self) -> None:
+        from meshcat.servers.tree import SceneTree
+
+        self.tree = SceneTree()
+
+    def send(self, command) -> None:
+        import umsgpack
+        from meshcat.servers.tree import find_node
+
+        data = command.lower()
+        packed = umsgpack.packb(data)
+        path = [p for p in data.get("path", "").split("/") if p]
+        kind = data["type"]
+        if kind == "set_object":
+            node = find_node(self.tree, path)
+            node.object = packed
+            node.properties = []
+        elif kind == "set_transform":
+            find_node(self.tree, path).transform = packed
+        elif kind == "set_property":
+            find_node(self.tree, path).properties.append(packed)
+        elif kind == "set_animation":
+            find_node(self.tree, []).animation = packed
+        elif kind == "delete":
+            if path:
+                parent = find_node(self.tree, path[:-1])
+                parent.children.pop(path[-1], None)
+
+    def get_image(self):  # pinocchio checks for it; a recording has no image
+        raise ReplayError("a recording viewer cannot take images")
+
+    def html(self) -> str:
+        from meshcat.servers.tree import walk
+        from meshcat.servers.zmqserver import VIEWER_ROOT, create_command
+
+        commands = []
+        for node in walk(self.tree):
+            if node.object is not None:
+                commands.append(create_command(node.object))
+            commands.extend(create_command(p) for p in node.properties)
+            if node.transform is not None:
+                commands.append(create_command(node.transform))
+            if node.animation is not None:
+                commands.append(create_command(node.animation))
+        js = Path(VIEWER_ROOT, "main.min.js").read_text()
+        return (
+            "<!DOCTYPE html>\n<html><head><meta charset=utf-8><title>ofsmc replay</title>"
+            "<style>body{margin:0}#meshcat-pane{width:100vw;height:100vh;overflow:hidden}"
+            "</style></head><body><div id=\"meshcat-pane\"></div>\n<script>" + js +
+            "</script>\n<script>var viewer = new MeshCat.Viewer("
+            "document.getElementById(\"meshcat-pane\"));\n" + "".join(commands) +
+            "</script></body></html>\n"
+        )
+
+
+def _visualizer(window):
+    meshcat = _meshcat()
+    return meshcat.Visualizer.view_into(window, meshcat.path.Path())
+
+
+def _build_scene(viewer, results: Sequence, *, ghost: bool, spacing: float | None) -> list[_Drawn]:
+    import meshcat.geometry as mg
+    import meshcat.transformations as tf
+    import pinocchio as pin
+    from pinocchio.visualize import MeshcatVisualizer
+
+    drawn = []
+    robots = [robot_of(r) for r in results]
+    reach = max(_reach(rb) for rb in robots)
+    if spacing is None:
+        spacing = 1.5 * reach
+    # look at the middle of the row of robots from the front, a little above
+    centre = [0.0, 0.5 * (len(robots) - 1) * spacing, 0.3 * reach]
+    distance = 1.6 * reach + 0.5 * (len(robots) - 1) * spacing
+    viewer["/Cameras/default"].set_transform(tf.translation_matrix(centre))
+    # the camera's own frame is y-up: [x, y, z] there is [x, −z, y] in the world
+    viewer["/Cameras/default/rotated/<object>"].set_property(
+        "position", [distance, 0.7 * distance, distance * 0.6])
+    for i, (res, robot) in enumerate(zip(results, robots, strict=True)):
+        root = f"ofsmc/run{i}"
+        viewer[root].set_transform(tf.translation_matrix([0.0, i * spacing, 0.0]))
+        empty = pin.GeometryModel()
+        viz = MeshcatVisualizer(robot.model, empty, robot.visual_model)
+        viz.initViewer(viewer=viewer)
+        viz.loadViewerModel(rootNodeName=f"{root}/robot")
+        shadow = None
+        if ghost:
+            # the collision shapes where the URDF has them: lighter meshes, same silhouette
+            shapes = robot.collision_model
+            shapes = shapes if shapes.ngeoms else robot.visual_model
+            shadow = MeshcatVisualizer(robot.model, empty, shapes.copy())
+            shadow.initViewer(viewer=viewer)
+            shadow.loadViewerModel(rootNodeName=f"{root}/ghost", visual_color=GHOST_COLOR)
+        for points, color, name in ((_ee_path(robot, res.signals["q"]), PATH_COLOR, "path"),
+                                    (_ee_path(robot, res.signals["q_d"]), DESIRED_COLOR,
+                                     "desired_path")):
+            viewer[f"{root}/{name}"].set_object(
+                mg.Line(mg.PointsGeometry(points.T.astype(np.float32)),
+                        mg.LineBasicMaterial(color=color, linewidth=2)))
+        drawn.append(_Drawn(robot, viz, shadow, root))
+    return drawn
+
+
+def _reach(robot) -> float:
+    import pinocchio as pin
+
+    data = robot.model.createData()
+    pin.forwardKinematics(robot.model, data, robot.configuration(robot.posture()))
+    return max(0.5, max(float(np.linalg.norm(data.oMi[j].translation))
+                        for j in range(robot.model.njoints)) + 0.3)
+
+
+def _ee_path(robot, q: np.ndarray, max_points: int = 2000) -> np.ndarray:
+    import pinocchio as pin
+
+    model, data = robot.model, robot.model.createData()
+    fid = model.getFrameId(robot.end_effector_frame())
+    step = max(1, q.shape[0] // max_points)
+    pts = []
+    for row in q[::step]:
+        pin.framesForwardKinematics(model, data, robot.configuration(row))
+        pts.append(data.oMf[fid].translation.copy())
+    return np.array(pts) if pts else np.zeros((1, 3))
+
+
+def _placements(drawn: _Drawn, viz, q: np.ndarray) -> list[tuple[str, np.ndarray]]:
+    """(node, 4×4 transform) of every visual geometry at joint angles ``q``."""
+    import pinocchio as pin
+
+    robot = drawn.robot
+    pin.forwardKinematics(robot.model, viz.data, robot.configuration(q))
+    pin.updateGeometryPlacements(robot.model, viz.data, viz.visual_model, viz.visual_data)
+    out = []
+    for k, obj in enumerate(viz.visual_model.geometryObjects):
+        out.append((viz.getViewerNodeName(obj, pin.GeometryType.VISUAL),
+                    viz.visual_data.oMg[k].homogeneous))
+    return out
+
+
+def _scale_meshes(viewer, drawn: list[_Drawn]) -> None:
+    """Animation tracks carry position and orientation only: set mesh scales once."""
+    import pinocchio as pin
+
+    for d in drawn:
+        for viz in (d.viz, d.ghost):
+            if viz is None:
+                continue
+            for obj in viz.visual_model.geometryObjects:
+                scale = np.asarray(obj.meshScale, dtype=float)
+                if not np.allclose(scale, 1.0):
+                    node = viz.getViewerNodeName(obj, pin.GeometryType.VISUAL)
+                    viewer[node].set_property("scale", scale.tolist())
+
+
+def _animate(viewer, drawn: list[_Drawn], results: Sequence, fps: float, speed: float):
+    from meshcat.animation import Animation
+
+    anim = Animation(default_framerate=fps)
+    t_end = max(float(r.t[-1]) if r.t.size else 0.0 for r in results)
+    n_frames = int(np.floor(t_end * fps / speed)) + 1
+    for d, res in zip(drawn, results, strict=True):
+        idx = frame_indices(res.t, fps, speed)
+        idx = np.concatenate([idx, np.full(max(0, n_frames - idx.size), idx[-1])])
+        for f, k in enumerate(idx[:n_frames]):
+            with anim.at_frame(viewer, f) as frame:
+                for node, T in _placements(d, d.viz, res.signals["q"][k]):
+                    frame[node].set_transform(T)
+                if d.ghost is not None:
+                    for node, T in _placements(d, d.ghost, res.signals["q_d"][k]):
+                        frame[node].set_transform(T)
+    return anim, n_frames
+
+
+def write_html(results, path: str | Path, *, fps: float = 30.0, speed: float = 1.0,
+               ghost: bool = True, spacing: float | None = None) -> Path:
+    """Write a self-contained HTML replay of one result or several side by side.
+
+    Args:
+        results: a :class:`~ofsmc.sim.Result` or a sequence of them.
+        path: the HTML file (written atomically).
+        fps: display frame rate [1/s]; the run is downsampled to it.
+        speed: playback speed (2 plays twice as fast as real time).
+        ghost: draw the translucent robot following the desired trajectory.
+        spacing: distance between robots [m] (default from the robot's reach).
+    """
+    results = _as_list(results)
+    _check_rates(fps, speed)
+    viewer = _visualizer(RecordingViewer())
+    drawn = _build_scene(viewer, results, ghost=ghost, spacing=spacing)
+    _scale_meshes(viewer, drawn)
+    anim, n_frames = _animate(viewer, drawn, results, fps, speed)
+    viewer.set_animation(anim, play=True, repetitions=LOOP)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w") as fh:
+            fh.write(viewer.window.html())
+        os.replace(tmp, path)
+    finally:
+        Path(tmp).unlink(missing_ok=True)
+    log.info("wrote %s (%d frames, %.1f MB)", path, n_frames, path.stat().st_size / 1e6)
+    return path
+
+
+def replay_live(results, *, fps: float = 30.0, speed: float = 1.0, ghost: bool = True,
+                spacing: float | None = None, zmq_url: str | None = None, loops: int = 1,
+                on_url=None) -> Any:
+    """Play results in a live meshcat viewer (starts a local server unless ``zmq_url``).
+
+    ``on_url(url)`` is called with the viewer's URL before playing. Returns the viewer.
+    """
+    meshcat = _meshcat()
+    results = _as_list(results)
+    _check_rates(fps, speed)
+    viewer = meshcat.Visualizer(zmq_url) if zmq_url else meshcat.Visualizer()
+    if on_url is not None:
+        on_url(viewer.url())
+    drawn = _build_scene(viewer, results, ghost=ghost, spacing=spacing)
+    _scale_meshes(viewer, drawn)
+    idx = [frame_indices(r.t, fps, speed) for r in results]
+    n_frames = max(i.size for i in idx)
+    for _ in range(max(1, loops)):
+        t0 = time.perf_counter()
+        for f in range(n_frames):
+            for d, res, ii in zip(drawn, results, idx, strict=True):
+                k = ii[min(f, ii.size - 1)]
+                for node, T in _placements(d, d.viz, res.signals["q"][k]):
+                    viewer[node].set_transform(T)
+                if d.ghost is not None:
+                    for node, T in _placements(d, d.ghost, res.signals["q_d"][k]):
+                        viewer[node].set_transform(T)
+            delay = t0 + (f + 1) / fps - time.perf_counter()
+            if delay > 0:
+                time.sleep(delay)
+    return viewer
+
+
+def _as_list(results) -> list:
+    from ofsmc.sim import Result
+
+    out = [results] if isinstance(results, Result) else list(results)
+    if not out:
+        raise ReplayError("nothing to replay: no result given")
+    for r in out:
+        if r.t.size == 0:
+            raise ReplayError("a result with no samples cannot be replayed")
+    return out
+
+
+def _check_rates(fps: float, speed: float) -> None:
+    from ofsmc._validation import require_positive
+
+    require_positive("fps", fps)
+    require_positive("speed", speed)
