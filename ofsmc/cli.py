@@ -71,6 +71,29 @@ def get_argument_parser() -> argparse.ArgumentParser:
     p.add_argument("--loops", type=int, default=0,
                    help="live: play this many times, then exit (default: until Ctrl-C)")
     p.set_defaults(func=cmd_replay)
+
+    from ofsmc.bench.sweep import DEFAULT_CONTROLLERS, DEFAULT_ROBOTS
+
+    p = sub.add_parser("bench", help="the cross-robot benchmark (local processes or Dask)")
+    p.add_argument("--robots", default=",".join(DEFAULT_ROBOTS),
+                   help="comma-separated robot names or URDF paths")
+    p.add_argument("--controllers", default=",".join(DEFAULT_CONTROLLERS),
+                   help="comma-separated NAME or NAME:VELOCITY (e.g. asmc:difference)")
+    p.add_argument("--seeds", type=int, default=1, help="run seeds 0…N−1 (default 1)")
+    p.add_argument("--noise", default="0,1", help="noise levels, multiples of the paper's "
+                   "(comma-separated; 1 = σ_q 1e-3 rad, σ_τ 0.5 N·m per 300 N·m of limit)")
+    p.add_argument("--mismatch", default="0.5", help="θ̂(0)/θ factors (comma-separated; "
+                   "default 0.5: every model starts at half the true parameters)")
+    p.add_argument("--payload", default="0", help="payloads on the last link [kg]")
+    p.add_argument("--duration", type=float, default=8.0, help="[s] per run (default 8)")
+    p.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
+    p.add_argument("--executor", default="local", choices=("local", "dask"))
+    p.add_argument("--scheduler", help="address of an existing Dask scheduler")
+    p.add_argument("--cache", default=".ofsmc-cache/bench",
+                   help="row cache folder (default .ofsmc-cache/bench); 'none' disables")
+    p.add_argument("--csv", help="also write the table as CSV")
+    p.add_argument("--json", action="store_true", help="print a JSON list of rows on stdout")
+    p.set_defaults(func=cmd_bench)
     return parser
 
 
@@ -261,6 +284,80 @@ def cmd_replay(args: argparse.Namespace) -> int:
                     loops=args.loops if args.loops > 0 else 10**9, on_url=show)
     except KeyboardInterrupt:
         print("stopped")
+    return 0
+
+
+def _floats(name: str, text: str, rule) -> list[float]:
+    try:
+        values = [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise ConfigError(f"--{name} {text!r}: expected comma-separated numbers") from None
+    if not values or not all(rule(v) and np.isfinite(v) for v in values):
+        raise ConfigError(f"--{name} {text!r}: every value must be {rule.__doc__}")
+    return values
+
+
+def _nonneg(v):
+    """≥ 0"""
+    return v >= 0
+
+
+def _positive(v):
+    """> 0"""
+    return v > 0
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    import csv
+    import io
+    import platform
+    import time
+
+    from ofsmc.bench import RowCache, format_table, make_rows, parse_controller, run_rows
+
+    robots = [r.strip() for r in args.robots.split(",") if r.strip()]
+    controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
+    for c in controllers:
+        parse_controller(c)
+    if args.duration is None or not args.duration > 0:
+        raise ConfigError(f"--duration {args.duration} must be > 0")
+    rows = make_rows(robots, controllers, seeds=args.seeds,
+                     noise=_floats("noise", args.noise, _nonneg),
+                     mismatch=_floats("mismatch", args.mismatch, _positive),
+                     payload=_floats("payload", args.payload, _nonneg), duration=args.duration)
+    cache = RowCache(None if args.cache.lower() == "none" else args.cache)
+    bar = ProgressBar("bench", 1.0, force=False)
+
+    def progress(done: int, total: int, row: dict) -> None:
+        if bar.enabled:
+            sys.stderr.write(f"\rbench [{'#' * (30 * done // total):<30s}] {done}/{total} rows")
+            if done == total:
+                sys.stderr.write("\n")
+            sys.stderr.flush()
+
+    t0 = time.perf_counter()
+    table = run_rows(rows, executor=args.executor, workers=args.workers,
+                     scheduler=args.scheduler, cache=cache, progress=progress)
+    wall = time.perf_counter() - t0
+    if args.csv:
+        from pathlib import Path
+
+        from ofsmc.scenarios.reproduce import write_text_atomic
+
+        buf = io.StringIO()
+        keys = [k for k in table[0] if k != "rms_error_joints"]
+        writer = csv.DictWriter(buf, fieldnames=keys, extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(table)
+        write_text_atomic(Path(args.csv), buf.getvalue())
+    if args.json:
+        print(json.dumps(table))
+    else:
+        print(format_table(table))
+        n_div = sum(r["diverged"] for r in table)
+        print(f"\n{len(table)} rows, {n_div} diverged; {wall:.1f} s wall on {args.workers} "
+              f"{args.executor} worker(s), {platform.processor() or platform.machine()}, "
+              f"{__import__('os').cpu_count()} cores")
     return 0
 
 

@@ -1,0 +1,205 @@
+"""The cross-robot benchmark: rows as data, one closed-loop run per row, a table of metrics.
+
+A row is a robot, a controller (``name`` or ``name:velocity``), a seed, a noise level, a
+parameter mismatch and a payload, all on the robot's defaults (the same reference and gain
+scaling as ``ofsmc run``, :mod:`ofsmc.scenarios.defaults`).
+
+- noise level L: σ_q = L · 1e-3 rad and σ_τ,i = L · 0.5 N·m · τ_max,i / 300 N·m, i.e. the paper's
+  noise with the input noise scaled to each joint's effort limit (the paper's 300 N·m);
+- mismatch f: the controller starts from θ̂(0) = f · θ (the fixed model of smc/ct is f · θ);
+- payload m: m kg added at the centre of mass of the plant's last body (unknown to the model).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ofsmc.errors import ConfigError
+
+__all__ = [
+    "DEFAULT_CONTROLLERS",
+    "DEFAULT_ROBOTS",
+    "TABLE_COLUMNS",
+    "TIMING_FIELDS",
+    "BenchRow",
+    "format_table",
+    "make_rows",
+    "parse_controller",
+    "run_row",
+]
+
+DEFAULT_ROBOTS = ("two_link_planar", "three_link_planar_vertical", "panda", "ur5", "ur10",
+                  "kinova", "z1", "xarm7", "so101")
+DEFAULT_CONTROLLERS = ("smc", "asmc", "asmc:difference", "aofbsmc", "ct")
+TIMING_FIELDS = ("wall_time", "real_time_factor")
+
+
+def parse_controller(text: str) -> tuple[str, str]:
+    """``asmc:difference`` → ``("asmc", "difference")``; checks both names."""
+    from ofsmc.control.factory import CONTROLLERS, STATE_FEEDBACK, VELOCITY_SOURCES
+
+    name, _, velocity = text.strip().partition(":")
+    velocity = velocity or "true"
+    if name not in CONTROLLERS:
+        raise ConfigError(f"controller {name!r} is unknown; expected one of "
+                          f"{', '.join(CONTROLLERS)} (optionally NAME:VELOCITY)")
+    if velocity not in VELOCITY_SOURCES:
+        raise ConfigError(f"velocity {velocity!r} in {text!r} is unknown; expected one of "
+                          f"{', '.join(VELOCITY_SOURCES)}")
+    if velocity != "true" and name not in STATE_FEEDBACK:
+        raise ConfigError(f"{name} estimates its own velocity; ':{velocity}' only applies to "
+                          f"{', '.join(STATE_FEEDBACK)}")
+    return name, velocity
+
+
+@dataclass(frozen=True)
+class BenchRow:
+    """One run of the sweep (all plain values, so it hashes and pickles)."""
+
+    robot: str
+    controller: str
+    seed: int = 0
+    noise: float = 0.0
+    mismatch: float = 1.0
+    payload: float = 0.0
+    duration: float = 8.0
+    dt: float = 1e-3
+
+    def __post_init__(self) -> None:
+        parse_controller(self.controller)
+        checks = ((self.duration > 0, "duration", "> 0"), (self.dt > 0, "dt", "> 0"),
+                  (self.noise >= 0, "noise", "≥ 0"), (self.mismatch > 0, "mismatch", "> 0"),
+                  (self.payload >= 0, "payload", "≥ 0"), (self.seed >= 0, "seed", "≥ 0"))
+        for ok, name, rule in checks:
+            value = getattr(self, name)
+            if not ok or (isinstance(value, float) and not math.isfinite(value)):
+                raise ConfigError(f"{name}={value} must be {rule}")
+
+    def key(self) -> str:
+        """A stable hash of the row and the ofsmc version (the cache file name)."""
+        from ofsmc import __version__
+
+        text = json.dumps({"row": dataclasses.asdict(self), "version": __version__},
+                          sort_keys=True)
+        return hashlib.sha256(text.encode()).hexdigest()[:20]
+
+
+def make_rows(robots, controllers, *, seeds: int = 1, noise=(0.0,), mismatch=(1.0,),
+              payload=(0.0,), duration: float = 8.0, dt: float = 1e-3) -> list[BenchRow]:
+    """The full product, robot-major, after checking every robot name."""
+    from ofsmc.robot.sources import known_robots
+
+    if seeds < 1:
+        raise ConfigError(f"seeds={seeds} must be ≥ 1")
+    for robot in robots:
+        if robot not in known_robots() and not str(robot).endswith((".urdf", ".xml")):
+            raise ConfigError(f"unknown robot {robot!r}; expected one of "
+                              f"{', '.join(known_robots())} or a URDF path")
+    return [BenchRow(r, c, s, float(n), float(m), float(p), duration, dt)
+            for r in robots for c in controllers for n in noise for m in mismatch
+            for p in payload for s in range(seeds)]
+
+
+def _scenario(row: BenchRow):
+    from ofsmc.scenarios import default_scenario
+    from ofsmc.sim import NoiseConfig
+
+    name, velocity = parse_controller(row.controller)
+    scn = default_scenario(row.robot, name, velocity=velocity)
+    spec = scn.controller
+    if row.mismatch != 1.0:
+        scn = dataclasses.replace(scn, theta_hat_factor=row.mismatch)
+    elif name in ("asmc", "aofbsmc", "smo-asmc") and row.robot == "two_link_planar":
+        spec = dataclasses.replace(spec, theta_hat=None)  # same start as every other robot
+    noise = NoiseConfig()
+    if row.noise > 0:
+        from ofsmc.robot import load_robot
+
+        limits = load_robot(row.robot).effort_limit
+        scale = np.where(np.isfinite(limits), limits / 300.0, 1.0)
+        noise = NoiseConfig(sigma_q=row.noise * 1e-3,
+                            sigma_tau=tuple(row.noise * 0.5 * scale))
+    sim = dataclasses.replace(scn.sim, duration=row.duration, dt=row.dt, seed=row.seed,
+                              noise=noise)
+    return dataclasses.replace(scn, controller=spec, sim=sim, payload=row.payload,
+                               name=f"{row.robot}-{row.controller}")
+
+
+def run_row(row: BenchRow) -> dict[str, Any]:
+    """Run one row; return its table row (JSON-ready)."""
+    from ofsmc.scenarios import run_scenario
+
+    t0 = time.perf_counter()
+    result = run_scenario(_scenario(row), design=False)
+    wall = time.perf_counter() - t0
+    m = result.metrics()
+
+    def worst(key: str) -> float | None:
+        vals = [v for v in m.get(key, []) if v is not None and math.isfinite(v)]
+        return max(vals) if vals else None
+
+    out = dataclasses.asdict(row)
+    out.update({
+        "status": result.status,
+        "diverged": result.status == "diverged",
+        "t_end": result.t_end,
+        "rms_error": worst("rms_error"),
+        "max_error": worst("max_error"),
+        "rms_torque": worst("rms_torque"),
+        "chattering": worst("chattering"),
+        "saturated": worst("saturated_fraction"),
+        "rms_error_joints": m["rms_error"],
+        "wall_time": wall,
+        "real_time_factor": result.t_end / wall if wall > 0 else None,
+    })
+    return _json_safe(out)
+
+
+def _json_safe(x):
+    if isinstance(x, dict):
+        return {k: _json_safe(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_json_safe(v) for v in x]
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    if isinstance(x, np.floating | np.integer):
+        return _json_safe(x.item())
+    return x
+
+
+TABLE_COLUMNS = (
+    ("robot", "robot", "{}"), ("controller", "controller", "{}"), ("seed", "seed", "{}"),
+    ("noise", "noise", "{:g}"), ("θ̂/θ", "mismatch", "{:g}"), ("payload", "payload", "{:g}"),
+    ("rms e [rad]", "rms_error", "{:.2e}"), ("max e [rad]", "max_error", "{:.2e}"),
+    ("rms τ [N·m]", "rms_torque", "{:.3g}"), ("chatter [N·m/s]", "chattering", "{:.3g}"),
+    ("sat", "saturated", "{:.1%}"), ("status", "status", "{}"), ("wall [s]", "wall_time",
+                                                                  "{:.2f}"),
+    ("RTF", "real_time_factor", "{:.1f}"),
+)
+
+
+def format_table(rows: list[dict[str, Any]]) -> str:
+    """A plain-text table (worst joint per metric)."""
+    cells = [[h for h, _, _ in TABLE_COLUMNS]]
+    for r in rows:
+        line = []
+        for _, key, fmt in TABLE_COLUMNS:
+            v = r.get(key)
+            line.append("—" if v is None else fmt.format(v))
+        cells.append(line)
+    widths = [max(len(c[i]) for c in cells) for i in range(len(TABLE_COLUMNS))]
+    out = []
+    for k, c in enumerate(cells):
+        out.append("  ".join(x.rjust(w) if k and i > 1 else x.ljust(w)
+                             for i, (x, w) in enumerate(zip(c, widths, strict=True))))
+        if k == 0:
+            out.append("  ".join("-" * w for w in widths))
+    return "\n".join(out)
