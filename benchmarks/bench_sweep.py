@@ -13,7 +13,7 @@ import time
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-from ofsmc.bench import DEFAULT_CONTROLLERS, DEFAULT_ROBOTS, make_rows, run_rows  # noqa: E402
+from ofsmc.bench import DEFAULT_CONTROLLERS, DEFAULT_ROBOTS, make_rows, run_rows
 
 TARGET = 1.7
 
