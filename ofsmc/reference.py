@@ -10,6 +10,7 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 from numpy.typing import ArrayLike
 
 from ofsmc._validation import FloatArray, broadcast_vector, require_positive
@@ -117,25 +118,35 @@ class FilteredSquareWave(Reference):
         object.__setattr__(self, "_off", broadcast_vector("offset", self.offset, self.nv))
 
     def __call__(self, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
-        w = self.omega_n
-        half = 0.5 * self.period
-        n_jumps = math.floor(t / half) + 1 if t >= 0 else 0
-        level = 1.0 if n_jumps % 2 == 1 else -1.0  # input level now (in units of amplitude)
-        if n_jumps == 0:
-            level = 0.0
-        pos = level
-        vel = acc = 0.0
-        # Only jumps with ωτ < 745 contribute anything representable; older ones are exactly 0.
-        first = max(0, n_jumps - 1 - int(745.0 / (w * half)) - 1)
-        for k in range(first, n_jumps):
-            du = 1.0 if k == 0 else (-2.0 if k % 2 == 1 else 2.0)
-            tau = t - k * half
-            decay = math.exp(-w * tau)
-            pos -= du * (1.0 + w * tau) * decay
-            vel += du * w * w * tau * decay
-            acc += du * w * w * (1.0 - w * tau) * decay
-        amp = self._amp
-        return self._off + amp * pos, amp * vel, amp * acc
+        n = self.nv
+        q, qd, qdd = np.empty(n), np.empty(n), np.empty(n)
+        _filtered_square(float(t), self.omega_n, 0.5 * self.period, self._amp, self._off,
+                         q, qd, qdd)
+        return q, qd, qdd
+
+
+@njit(cache=True)
+def _filtered_square(t, w, half, amp, off, q, qd, qdd):  # pragma: no cover - compiled
+    n_jumps = math.floor(t / half) + 1 if t >= 0 else 0
+    level = 1.0 if n_jumps % 2 == 1 else -1.0  # input level now (in units of amplitude)
+    if n_jumps == 0:
+        level = 0.0
+    pos = level
+    vel = 0.0
+    acc = 0.0
+    # Only jumps with ωτ < 745 contribute anything representable; older ones are exactly 0.
+    first = max(0, n_jumps - 1 - int(745.0 / (w * half)) - 1)
+    for k in range(first, n_jumps):
+        du = 1.0 if k == 0 else (-2.0 if k % 2 == 1 else 2.0)
+        tau = t - k * half
+        decay = math.exp(-w * tau)
+        pos -= du * (1.0 + w * tau) * decay
+        vel += du * w * w * tau * decay
+        acc += du * w * w * (1.0 - w * tau) * decay
+    for i in range(amp.size):
+        q[i] = off[i] + amp[i] * pos
+        qd[i] = amp[i] * vel
+        qdd[i] = amp[i] * acc
 
 
 @dataclass(frozen=True)
@@ -158,9 +169,21 @@ class Sinusoid(Reference):
         object.__setattr__(self, "_neg_aww", -self.amplitude * w * w)
 
     def __call__(self, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
-        arg = self._w * t + self.phase
-        s = np.sin(arg)
-        return self.offset + self.amplitude * s, self._aw * np.cos(arg), self._neg_aww * s
+        n = self.nv
+        q, qd, qdd = np.empty(n), np.empty(n), np.empty(n)
+        _sinusoid(float(t), self._w, self.phase, self.offset, self.amplitude, self._aw,
+                  self._neg_aww, q, qd, qdd)
+        return q, qd, qdd
+
+
+@njit(cache=True)
+def _sinusoid(t, w, phase, offset, amp, aw, neg_aww, q, qd, qdd):  # pragma: no cover
+    for i in range(q.size):
+        arg = w[i] * t + phase[i]
+        s = math.sin(arg)
+        q[i] = offset[i] + amp[i] * s
+        qd[i] = aw[i] * math.cos(arg)
+        qdd[i] = neg_aww[i] * s
 
 
 @dataclass(frozen=True)

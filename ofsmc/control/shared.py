@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ofsmc._validation import FloatArray, require_positive
+from ofsmc.control import kernels
 from ofsmc.errors import ConfigError
 
 __all__ = [
@@ -29,8 +30,12 @@ __all__ = [
 
 
 def sat(y: FloatArray) -> FloatArray:
-    """Unit saturation, elementwise (``np.clip`` costs ~3× more on small vectors)."""
-    return np.minimum(np.maximum(y, -1.0), 1.0)
+    """Unit saturation, elementwise."""
+    y = np.ascontiguousarray(y, dtype=float)
+    flat = y.reshape(-1)
+    out = np.empty_like(flat)
+    kernels.sat_into(flat, out)
+    return out.reshape(y.shape)
 
 
 def sliding_variables(
@@ -72,21 +77,17 @@ class SmoothProjection:
             np.asarray(self.delta, dtype=float), lo.shape).copy())
         object.__setattr__(self, "lower", lo)
         object.__setattr__(self, "upper", hi)
-        object.__setattr__(self, "_mid", 0.5 * (lo + hi))
-        object.__setattr__(self, "_half", 0.5 * (hi - lo))
+        object.__setattr__(self, "_inv_delta", 1.0 / self.delta)
         object.__setattr__(self, "_floor", lo - self.delta)
         object.__setattr__(self, "_ceil", hi + self.delta)
 
     def rate(self, theta: FloatArray, psi: FloatArray) -> FloatArray:
         """The projected rate for the unprojected rate ``psi``."""
-        lo, hi = self.lower, self.upper
-        if np.all(np.abs(theta - self._mid) <= self._half):  # inside: the plain gradient law
-            return psi
-        # Branch-free form of (17): the factor is 1 inside, and shrinks only the outward rate.
-        inv = 1.0 / self.delta
-        up = np.maximum(psi, 0.0) * (1.0 + np.minimum(hi - theta, 0.0) * inv)
-        down = np.minimum(psi, 0.0) * (1.0 + np.minimum(theta - lo, 0.0) * inv)
-        return up + down
+        theta = np.ascontiguousarray(theta, dtype=float)
+        psi = np.ascontiguousarray(psi, dtype=float)
+        out = np.empty_like(psi)
+        kernels.projection_rate_into(theta, psi, self.lower, self.upper, self._inv_delta, out)
+        return out
 
     def step(self, theta: FloatArray, psi: FloatArray, dt: float) -> FloatArray:
         """One Euler step of ``θ̇ = Proj(θ, Ψ)``, kept in ``[a − δ, b + δ]``."""
@@ -103,14 +104,23 @@ class GradientAdaptation:
     """
 
     def __init__(self, gamma: FloatArray, projection: SmoothProjection | None) -> None:
-        self.gamma = gamma
+        self.gamma = np.ascontiguousarray(gamma, dtype=float)
         self.projection = projection
+        p = self.gamma.size
+        if projection is None:
+            inf = np.full(p, np.inf)
+            self._box = (-inf, inf, np.ones(p), -inf, inf, False)
+        else:
+            pr = projection
+            self._box = (pr.lower, pr.upper, pr._inv_delta, pr._floor, pr._ceil, True)
 
     def step(self, theta: FloatArray, Y: FloatArray, S: FloatArray, dt: float) -> FloatArray:
-        psi = -self.gamma * (S @ Y)
-        if self.projection is None:
-            return theta + dt * psi
-        return self.projection.step(theta, psi, dt)
+        """One Euler step of the law (a new array; ``theta`` is not modified)."""
+        lo, hi, inv_delta, floor, ceil, project = self._box
+        out = np.empty_like(theta)
+        kernels.adaptation_step(theta, Y, S, self.gamma, lo, hi, inv_delta, floor, ceil, dt,
+                                project, out)
+        return out
 
 
 class TorqueLimit:
@@ -125,10 +135,11 @@ class TorqueLimit:
         if not np.all(arr > 0):  # also rejects NaN
             raise ConfigError(f"tau_max={arr} must be > 0 (inf for no limit)")
         self.tau_max = arr
-        self._neg = -arr
         self.active = bool(np.any(np.isfinite(arr)))
 
     def apply(self, tau: FloatArray) -> FloatArray:
         if not self.active:
             return tau
-        return np.minimum(np.maximum(tau, self._neg), self.tau_max)
+        out = np.empty_like(tau)
+        kernels.clip_into(tau, self.tau_max, out)
+        return out

@@ -1,4 +1,5 @@
-r"""The sliding-mode family of the paper, one class:
+r"""The sliding-mode family of the paper, one class (its arithmetic in
+:mod:`ofsmc.control.kernels`, the same as :func:`~ofsmc.control.shared.sliding_variables`):
 
 - SMC (3): fixed θ̂, ``τ = Y θ̂ + known − 𝒦 S − K sat(S/φ)``;
 - ASMC (15)–(17): the same with :math:`\dot{\hat\theta} = \mathrm{Proj}(\hat\theta, -\Gamma Y^T S)`;
@@ -16,8 +17,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from ofsmc._validation import FloatArray, as_vector, broadcast_vector, require_positive
+from ofsmc.control import kernels
 from ofsmc.control.base import Controller
-from ofsmc.control.shared import GradientAdaptation, SmoothProjection, sat, sliding_variables
+from ofsmc.control.shared import GradientAdaptation, SmoothProjection
 from ofsmc.errors import ConfigError
 from ofsmc.observers.base import Observer
 from ofsmc.reference import Reference
@@ -127,6 +129,9 @@ class SlidingModeController(Controller):
         self.gains = gains or SMCGains()
         self._lam, self._kfb, self._ksw, self._phi = self.gains.vectors(robot.nv)
         self._inv_phi = 1.0 / self._phi
+        n = robot.nv
+        self._vr, self._ar, self._w1, self._w2 = (np.empty(n) for _ in range(4))
+        self._no_known = np.zeros(n)
         p = robot.parameterization.size
         self.theta0 = (
             robot.theta.copy() if theta_hat is None else as_vector("theta_hat", theta_hat, p)
@@ -149,16 +154,17 @@ class SlidingModeController(Controller):
 
     def _control(self, t: float, q_meas: FloatArray, q: FloatArray, v: FloatArray,
                  qd: FloatArray, qd_d: FloatArray, qdd_d: FloatArray) -> FloatArray:
-        e1 = q - qd
-        e2 = v - qd_d
-        S, vr, ar = sliding_variables(e1, e2, self._lam, qd_d, qdd_d)
-        Y, known = self.robot._regressor_and_known(q_meas, v, vr, ar)
+        S = np.empty(q.size)
+        kernels.sliding_pre(q, v, qd, qd_d, qdd_d, self._lam, S, self._vr, self._ar, self._w1,
+                            self._w2)
+        robot = self.robot
+        y_full = robot._full_regressor_w(q_meas, self._w1, self._w2, self._ar)
+        par = robot.parameterization
+        Y = par.reduce(y_full)
+        known = y_full @ par.pi0 if par.has_known_part else self._no_known
         theta = self.theta_hat
-        tau = Y @ theta
-        if known is not None:
-            tau += known
-        tau -= self._kfb * S
-        tau -= self._ksw * sat(S * self._inv_phi)
+        tau = np.empty(q.size)
+        kernels.smc_torque(Y, theta, known, S, self._kfb, self._ksw, self._inv_phi, tau)
         sig = self.signals
         sig["S"] = S
         sig["theta_hat"] = theta

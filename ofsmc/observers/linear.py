@@ -10,7 +10,8 @@ Both work per joint in error coordinates :math:`e_1 = q - q_d`, fed by the measu
 which is linear time-invariant, so it is discretized exactly: with the measurement held over a
 sample (zero-order hold), :math:`x_{k+1} = A_d x_k + B_d e_{1,k} + F_d f_k` with
 :math:`[A_d\; B_d\; F_d]` from one matrix exponential. The estimate returned at sample k is the
-continuous observer's state at :math:`t_k`, driven by the held measurements before it.
+continuous observer's state at :math:`t_k`, driven by the held measurements before it. The
+update runs as one compiled kernel (:mod:`ofsmc.observers.kernels`).
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ import scipy.linalg
 from ofsmc._validation import FloatArray, broadcast_vector, require_positive
 from ofsmc.errors import ConfigError
 from ofsmc.observers.base import Observer, ReferenceSample, zeros_if_none
+from ofsmc.observers.kernels import propagate_and_read
 
 __all__ = ["LinearObserver", "LinearObserverConfig", "ModelBasedObserver", "discretize"]
 
@@ -94,7 +96,9 @@ class LinearObserver(Observer):
         self.Ad = Ad[np.ix_(perm, perm)]
         self.Bd = BFd[perm, :nv]
         self.Fd = BFd[perm, nv:]
+        self.Ad, self.Bd, self.Fd = (np.ascontiguousarray(m) for m in (self.Ad, self.Bd, self.Fd))
         self._x = np.zeros(2 * nv)
+        self._zero = np.zeros(nv)
         self._e1_held: FloatArray | None = None
         self._f_held: FloatArray | None = None
         self._last: tuple = (None, None, None)
@@ -112,19 +116,18 @@ class LinearObserver(Observer):
     def update(
         self, q_meas: FloatArray, ref: ReferenceSample | None = None
     ) -> tuple[FloatArray, FloatArray]:
-        n = self.nv
-        if self._e1_held is not None:
-            x = self.Ad @ self._x + self.Bd @ self._e1_held
-            if self._f_held is not None:
-                x += self.Fd @ self._f_held
-            self._x = x
-        e1 = q_meas if ref is None else q_meas - ref.q
-        self._e1_held = e1
-        x = self._x
+        held, f_held = self._e1_held, self._f_held
         if ref is None:
-            q_hat, v_hat = x[:n].copy(), x[n:].copy()
+            qd = qd_d = self._zero
         else:
-            q_hat, v_hat = x[:n] + ref.q, x[n:] + ref.qd
+            qd, qd_d = ref.q, ref.qd
+        n = self.nv
+        x, e1, q_hat, v_hat = np.empty(2 * n), np.empty(n), np.empty(n), np.empty(n)
+        propagate_and_read(
+            self._x, self.Ad, self.Bd, self._zero if held is None else held, self.Fd,
+            self._zero if f_held is None else f_held, held is not None, f_held is not None,
+            np.ascontiguousarray(q_meas, dtype=float), qd, qd_d, x, e1, q_hat, v_hat)
+        self._x, self._e1_held = x, e1
         self._last = (q_hat, v_hat, ref)
         return q_hat, v_hat
 

@@ -20,6 +20,7 @@ import pinocchio as pin
 from ofsmc._validation import FloatArray, as_vector, require_positive
 from ofsmc.control.base import Controller
 from ofsmc.errors import ConfigError, ShapeError
+from ofsmc.sim.kernels import combine, stage
 from ofsmc.sim.result import Result
 from ofsmc.sim.sensors import NoiseConfig, Sensor
 
@@ -89,16 +90,17 @@ class Plant:
         else:
             f = self.accel
         h2 = 0.5 * h
+        empty, n = np.empty, q.size
+        q2, v2, q3, v3, q4, v4, qn, vn = (empty(n) for _ in range(8))
         a1 = f(q, v, tau)
-        v2 = v + h2 * a1
-        a2 = f(q + h2 * v, v2, tau)
-        v3 = v + h2 * a2
-        a3 = f(q + h2 * v2, v3, tau)
-        v4 = v + h * a3
-        a4 = f(q + h * v3, v4, tau)
-        h6 = h / 6.0
-        return (q + h6 * (v + 2.0 * (v2 + v3) + v4),
-                v + h6 * (a1 + 2.0 * (a2 + a3) + a4))
+        stage(q, v, v, a1, h2, q2, v2)
+        a2 = f(q2, v2, tau)
+        stage(q, v, v2, a2, h2, q3, v3)
+        a3 = f(q3, v3, tau)
+        stage(q, v, v3, a3, h, q4, v4)
+        a4 = f(q4, v4, tau)
+        combine(q, v, v2, v3, v4, a1, a2, a3, a4, h, qn, vn)
+        return qn, vn
 
     def energy(self, q: FloatArray, v: FloatArray) -> float:
         """Kinetic plus potential energy [J]."""

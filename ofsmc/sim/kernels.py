@@ -1,0 +1,28 @@
+"""Compiled (numba) stage arithmetic of the RK4 step (the accelerations come from ``pin.aba``).
+
+Outputs are written into arrays the caller allocates: returning new arrays from a kernel costs
+more than allocating them in NumPy.
+"""
+
+from __future__ import annotations
+
+from numba import njit
+
+__all__ = ["combine", "stage"]
+
+
+@njit(cache=True)
+def stage(q, v, vk, ak, c, qo, vo):
+    """``qo, vo = q + c·vk, v + c·ak``: the state at which the next RK4 stage is evaluated."""
+    for i in range(q.size):
+        qo[i] = q[i] + c * vk[i]
+        vo[i] = v[i] + c * ak[i]
+
+
+@njit(cache=True)
+def combine(q, v, v2, v3, v4, a1, a2, a3, a4, h, qo, vo):
+    """The RK4 update of ``(q, v)`` from the four stages (stage velocities v, v2, v3, v4)."""
+    h6 = h / 6.0
+    for i in range(q.size):
+        qo[i] = q[i] + h6 * (v[i] + 2.0 * (v2[i] + v3[i]) + v4[i])
+        vo[i] = v[i] + h6 * (a1[i] + 2.0 * (a2[i] + a3[i]) + a4[i])
