@@ -18,12 +18,15 @@ from numpy.typing import ArrayLike
 from ofsmc._validation import FloatArray, as_vector
 from ofsmc.errors import RobotModelError
 from ofsmc.robot import params as _params
+from ofsmc.robot.kernels import all_finite4, polarization
 from ofsmc.robot.params import Parameterization
 from ofsmc.robot.sources import RobotSource
 
 __all__ = ["Robot"]
 
 log = logging.getLogger(__name__)
+
+_F64 = np.dtype(np.float64)
 
 
 def inertial_parameters(model: pin.Model) -> FloatArray:
@@ -121,6 +124,7 @@ class Robot:
         self._model_nog.gravity = pin.Motion.Zero()
         self._data_nog = self._model_nog.createData()
         self._zeros = np.zeros(self.nv)
+        self._w1, self._w2 = np.empty(self.nv), np.empty(self.nv)  # scratch of the regressor
         self._lower = np.tril_indices(self.nv, -1)
         self._config_is_angles = self.nq == self.nv
         self._read_limits()
@@ -280,11 +284,13 @@ class Robot:
 
     def _check4(self, q: ArrayLike, v: ArrayLike, v_r: ArrayLike, a_r: ArrayLike) -> tuple:
         shape = (self.nv,)
+        f64 = _F64
         try:  # one combined fast check; the slow path names the offending argument
             if (
                 q.shape == v.shape == v_r.shape == a_r.shape == shape  # type: ignore[union-attr]
-                and q.dtype == v.dtype == v_r.dtype == a_r.dtype == np.float64  # type: ignore
-                and math.isfinite(q @ q + v @ v + v_r @ v_r + a_r @ a_r)  # type: ignore
+                and q.dtype == f64 and v.dtype == f64  # type: ignore[union-attr]
+                and v_r.dtype == f64 and a_r.dtype == f64  # type: ignore[union-attr]
+                and all_finite4(q, v, v_r, a_r)
             ):
                 return q, v, v_r, a_r
         except (AttributeError, TypeError, ValueError):
@@ -307,9 +313,9 @@ class Robot:
         # B(w1, w1) − B(w2, w2) = B(v, v_r) for w1 = (v + v_r)/2, w2 = (v − v_r)/2, so
         #   Y = Y_id(q, w1, a_r) − Y_id⁰(q, w2, 0),
         # with Y_id⁰ the gravity-free model's (so that g is counted once). Two calls, one subtract.
-        qp = self._to_pin(q)
-        w1 = 0.5 * (v + v_r)
-        w2 = w1 - v_r
+        w1, w2 = self._w1, self._w2
+        polarization(v, v_r, w1, w2)
+        qp = q if self._config_is_angles else self._to_pin(q)
         y = pin.computeJointTorqueRegressor(self.model, self.data, qp, w1, a_r)
         y -= pin.computeJointTorqueRegressor(self._model_nog, self._data_nog, qp, w2, self._zeros)
         return y
