@@ -119,8 +119,8 @@ def test_claim_8_eps_005_is_too_slow(runs, claims) -> None:
 def test_paper_command_writes_figures_and_claims(tmp_path: Path, capsys) -> None:
     code = main(["paper", "--out", str(tmp_path), "--duration", "2", "--no-results"])
     assert code == 0
-    for k in range(1, 12):
-        png = tmp_path / f"fig{k}.png"
+    for name in [f"fig{k}" for k in range(1, 12)] + ["eps"]:
+        png = tmp_path / f"{name}.png"
         assert png.is_file() and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     data = json.loads((tmp_path / "claims.json").read_text())
     assert {c["id"] for c in data} >= {"1", "2", "3", "4", "5a", "5b", "6a", "6e", "7", "8"}

@@ -45,11 +45,13 @@ def run_paper_scenarios(*, duration: float | None = None,
 
 def write_paper(out: str | Path, *, duration: float | None = None, save_results: bool = True,
                 report: Callable[[str, Any, float], None] | None = None) -> dict[str, Any]:
-    """Write ``fig1.png`` … ``fig11.png``, ``claims.json``, ``claims.md`` (and the result files)
+    """Write ``fig1.png`` … ``fig11.png``, ``eps.png`` (the ε = 0.05 finding), ``claims.json``,
+    ``claims.md`` (and the result files)
     to ``out``; return ``{"figures": [...], "claims": [...], "runs": {...}}``."""
     from ofsmc.viz.paper_figures import (
         PAPER_CAPTIONS,
         disturbance_figure,
+        epsilon_figure,
         observer_comparison_figure,
         smo_figure,
         tracking_figure,
@@ -71,6 +73,9 @@ def write_paper(out: str | Path, *, duration: float | None = None, save_results:
         name = f"fig{k}"
         figs.append(smo_figure(runs["fig7"], name, out / f"{name}.png",
                                f"Fig. {k}: {PAPER_CAPTIONS[name]}"))
+    figs.append(epsilon_figure(runs["eps-0.05"], runs["eps-0.05-nolimit"], runs["fig4"],
+                               out / "eps.png", "The paper's observer ε = 0.05 vs ε = 0.01 "
+                               "(AOFBSMC, no noise)"))
     claims = evaluate_claims(runs)
     write_text_atomic(out / "claims.json",
                       json.dumps([{"id": c.id, "claim": c.claim, "measured": c.measured,

@@ -11,6 +11,7 @@ from ofsmc.viz.plots import figure, save_figure
 __all__ = [
     "PAPER_CAPTIONS",
     "disturbance_figure",
+    "epsilon_figure",
     "observer_comparison_figure",
     "smo_figure",
     "tracking_figure",
@@ -92,6 +93,32 @@ def observer_comparison_figure(linear, model4, model0, path: str | Path, title: 
                 ax.set_title(label + _status(model), fontsize=9)
         axes[3, c].set_xlabel("t [s]")
     axes[0, 0].legend(["linear (9)", "model-based (26)"], fontsize=7)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    return save_figure(fig, path)
+
+
+def epsilon_figure(eps05, eps05_free, eps001, path: str | Path, title: str) -> Path:
+    """Tracking error of AOFBSMC with the paper's ε = 0.05 (with and without the torque limit)
+    beside ε = 0.01, per joint."""
+    fig = figure(figsize=(8.5, 4.6))
+    axes = fig.subplots(2, 2, sharex=True)
+    runs = ((eps001, "C0-", "ε = 0.01, τ_max = 300 N·m"),
+            (eps05, "C3-", "ε = 0.05, τ_max = 300 N·m"),
+            (eps05_free, "k--", f"ε = 0.05, no limit ({eps05_free.status}"
+                                f" at {eps05_free.t_end:.2f} s)"))
+    for j in range(2):
+        for res, style, label in runs:
+            s = res.signals
+            axes[0, j].plot(s["t"], s["q"][:, j] - s["q_d"][:, j], style, lw=0.7, label=label)
+            axes[1, j].plot(s["t"], s["tau"][:, j], style, lw=0.5)
+        axes[0, j].set_title(f"joint {j + 1}", fontsize=9)
+        axes[0, j].set_ylim(-1.5, 1.5)
+        axes[0, j].set_ylabel("e1 [rad]")
+        axes[1, j].set_ylim(-400, 400)
+        axes[1, j].set_ylabel("τ [N·m]")
+        axes[1, j].set_xlabel("t [s]")
+    axes[0, 0].legend(fontsize=7, loc="lower left")
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     return save_figure(fig, path)
