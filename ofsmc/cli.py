@@ -9,6 +9,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from ofsmc._json import json_safe
 from ofsmc.control.factory import CONTROLLERS
 from ofsmc.errors import ConfigError, OfsmcError
 
@@ -234,7 +235,7 @@ def cmd_run(args: argparse.Namespace) -> int:
                         "message": result.message,
                         "real_time_factor": result.meta.get("real_time_factor"),
                         "design_warnings": result.meta.get("design", {}).get("warnings", [])})
-        print(json.dumps(_json_safe(payload)))
+        print(json.dumps(json_safe(payload)))
     else:
         _print_metrics(scn, result, metrics)
         print(f"result: {path}" + (f"   plot: {plot_path}" if plot_path else ""))
@@ -384,18 +385,6 @@ def _print_metrics(scn, result, m: dict) -> None:
     for label, key, fmt in rows:
         print(f"  {label:22s}" + "".join(f"{fmt.format(x):>{width + 1}}" for x in m[key]))
     print(f"  real-time factor {meta.get('real_time_factor', float('nan')):.1f}×")
-
-
-def _json_safe(x):
-    if isinstance(x, dict):
-        return {k: _json_safe(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_json_safe(v) for v in x]
-    if isinstance(x, float) and not np.isfinite(x):
-        return None
-    if isinstance(x, np.floating | np.integer):
-        return _json_safe(x.item())
-    return x
 
 
 def _finite_list(arr: np.ndarray) -> list[float | None]:

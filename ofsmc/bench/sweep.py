@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from ofsmc._json import json_safe
 from ofsmc.errors import ConfigError
 
 __all__ = [
@@ -160,19 +161,7 @@ def run_row(row: BenchRow) -> dict[str, Any]:
         "wall_time": wall,
         "real_time_factor": result.t_end / wall if wall > 0 else None,
     })
-    return _json_safe(out)
-
-
-def _json_safe(x):
-    if isinstance(x, dict):
-        return {k: _json_safe(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_json_safe(v) for v in x]
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    if isinstance(x, np.floating | np.integer):
-        return _json_safe(x.item())
-    return x
+    return json_safe(out)
 
 
 TABLE_COLUMNS = (
