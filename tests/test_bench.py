@@ -103,3 +103,20 @@ def test_cli_errors(argv, match, capsys) -> None:
 def test_row_validation() -> None:
     with pytest.raises(ConfigError, match="payload=-1.0 must be ≥ 0"):
         make_rows(["ur5"], ["smc"], payload=(-1.0,))
+
+
+def test_dask_on_an_existing_scheduler(reference_table) -> None:
+    from dask.distributed import LocalCluster
+
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                      dashboard_address=None) as cluster:
+        table = run_rows(make_rows(**ROWS), executor="dask", scheduler=cluster.scheduler_address)
+    assert numbers(table) == numbers(reference_table)
+
+
+def test_unreachable_scheduler_is_a_clear_error() -> None:
+    from ofsmc.errors import OfsmcError
+
+    with pytest.raises(OfsmcError, match="cannot reach the Dask scheduler"):
+        run_rows(make_rows(**ROWS)[:1], executor="dask", scheduler="tcp://127.0.0.1:1",
+                 connect_timeout=2.0)

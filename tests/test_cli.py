@@ -70,3 +70,14 @@ def test_list_scenarios(capsys) -> None:
     text = capsys.readouterr().out
     for name in ("fig1", "fig6-model-4", "fig11", "eps-0.05"):
         assert name in text
+
+
+def test_robots_and_info(capsys) -> None:
+    assert main(["robots"]) == 0
+    text = capsys.readouterr().out
+    assert "two_link_planar" in text and "panda" in text and "kinova" in text
+    assert main(["info", "panda", "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["nv"] == 7 and info["theta_size"] == 70 and len(info["effort_limit"]) == 7
+    assert main(["info", "kinova"]) == 0
+    assert "j2s6s200_joint_1" in capsys.readouterr().out

@@ -66,14 +66,15 @@ def _worker_init() -> None:
 
 def run_rows(rows: Sequence[BenchRow], *, executor: str = "local", workers: int = 1,
              scheduler: str | None = None, cache: RowCache | None = None,
-             progress: Callable[[int, int, dict[str, Any]], None] | None = None
-             ) -> list[dict[str, Any]]:
+             progress: Callable[[int, int, dict[str, Any]], None] | None = None,
+             connect_timeout: float = 20.0) -> list[dict[str, Any]]:
     """Run every row not already cached; return the table rows in the order of ``rows``.
 
     Args:
         executor: ``local`` (``workers`` processes; 1 runs in this process) or ``dask``
             (a LocalCluster of ``workers`` processes, or the cluster at ``scheduler``).
         progress: called as ``progress(done, total, row_result)`` after each row.
+        connect_timeout: seconds to wait for the Dask scheduler at ``scheduler``.
     """
     if executor not in EXECUTORS:
         raise ConfigError(f"executor {executor!r} is unknown; expected one of "
@@ -103,7 +104,7 @@ def run_rows(rows: Sequence[BenchRow], *, executor: str = "local", workers: int 
 
     if todo:
         if executor == "dask":
-            _run_dask(rows, todo, workers, scheduler, finish)
+            _run_dask(rows, todo, workers, scheduler, finish, connect_timeout)
         elif workers == 1:
             _worker_init()
             for i in todo:
@@ -128,7 +129,7 @@ def _run_processes(rows, todo, workers, finish) -> None:
             raise
 
 
-def _run_dask(rows, todo, workers, scheduler, finish) -> None:
+def _run_dask(rows, todo, workers, scheduler, finish, connect_timeout) -> None:
     try:
         from dask.distributed import Client, LocalCluster, as_completed
     except ImportError as err:  # pragma: no cover - dask is a dependency
@@ -138,12 +139,12 @@ def _run_dask(rows, todo, workers, scheduler, finish) -> None:
     cluster = None
     try:
         if scheduler:
-            client = Client(scheduler, timeout="20s")
+            client = Client(scheduler, timeout=f"{connect_timeout}s")
         else:
             cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                    dashboard_address=None, silence_logs=logging.WARNING)
             client = Client(cluster)
-    except OSError as err:
+    except (OSError, TimeoutError) as err:
         raise OfsmcError(f"cannot reach the Dask scheduler {scheduler!r}: {err}") from err
     try:
         client.run(_worker_init)
