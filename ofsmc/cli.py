@@ -121,7 +121,7 @@ def cmd_info(args: argparse.Namespace) -> int:
         "velocity_limit": _finite_list(robot.velocity_limit),
         "effort_limit": _finite_list(robot.effort_limit),
         "params": robot.parameterization.kind,
-        "theta_size": robot.parameterization.size,
+        "theta_size": int(robot.theta.size),
     }
     if args.json:
         print(json.dumps(info, indent=2))

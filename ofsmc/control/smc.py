@@ -160,8 +160,10 @@ class SlidingModeController(Controller):
         robot = self.robot
         y_full = robot._full_regressor_w(q_meas, self._w1, self._w2, self._ar)
         par = robot.parameterization
-        Y = par.reduce(y_full)
-        known = y_full @ par.pi0 if par.has_known_part else self._no_known
+        Y = par.regressor(y_full, v, self._ar)
+        known = robot._known(y_full, self._ar)
+        if known is None:
+            known = self._no_known
         theta = self.theta_hat
         tau = np.empty(q.size)
         kernels.smc_torque(Y, theta, known, S, self._kfb, self._ksw, self._inv_phi, tau)

@@ -63,14 +63,22 @@ class SMOAdaptiveController(Controller):
         self.theta_hat = self.theta0.copy()
 
     def _W(self, q: FloatArray, vr: FloatArray) -> FloatArray:
-        """−(M̂(q)Λ + Ĉ(q, q̇_r) + 𝒦), column by column through the regressor and θ̂."""
+        """−(M̂(q)Λ + Ĉ(q, q̇_r) + 𝒦), column by column through the regressor and θ̂
+        (``Y(q, 0, 0, e_j)θ̂ − Y(q, 0, 0, 0)θ̂ = M̂ e_j``, ``Y(q, q̇_r, e_j, 0)θ̂ −
+        Y(q, q̇_r, 0, 0)θ̂ = Ĉ(q, q̇_r) e_j``; friction columns cancel in the differences)."""
         r, th, z = self.robot, self.theta_hat, self._zero
-        g = r.parameterization.reduce(r._full_regressor(q, z, z, z)) @ th
+
+        def torque(v, vr_, ar):
+            Y, known = r._regressor_and_known(q, v, vr_, ar)
+            return Y @ th + (0.0 if known is None else known)
+
+        g = torque(z, z, z)
+        c0 = torque(vr, z, z)
         W = np.empty((r.nv, r.nv))
         for j in range(r.nv):
             e = self._eye[j]
-            m_col = r.parameterization.reduce(r._full_regressor(q, z, z, e)) @ th - g
-            c_col = r.parameterization.reduce(r._full_regressor(q, vr, e, z)) @ th - g
+            m_col = torque(z, z, e) - g
+            c_col = torque(vr, e, z) - c0
             W[:, j] = -(m_col * self._lam[j] + c_col)
         W -= np.diag(self._kfb)
         return W

@@ -32,6 +32,8 @@ def load_robot(
     package_dirs: Iterable[str | Path] = (),
     payload_body: str | None = None,
     base_seed: int = 0,
+    friction: bool = False,
+    armature: bool = False,
 ) -> Robot:
     """Load a fixed-base arm.
 
@@ -46,6 +48,10 @@ def load_robot(
         payload_body: for ``params="payload"``, the joint whose body carries the payload
             (default: the last).
         base_seed: seed of the random states used to find the ``base`` parameters.
+        friction: append per-joint viscous F_v and Coulomb F_c friction to θ (columns
+            ``diag(v)`` and ``diag(tanh(v / 0.01 rad/s))``; initial values from the URDF's
+            ``<dynamics damping friction>``).
+        armature: append per-joint rotor armature I_a to θ (column ``diag(a_r)``).
 
     Raises:
         RobotLoadError: unknown name, missing file, malformed XML.
@@ -74,9 +80,10 @@ def load_robot(
             _, geom = pin.buildReducedModel(full_model, geom, locked_ids, q_ref)
         return geom
 
+    terms = (("viscous", "coulomb") if friction else ()) + (("armature",) if armature else ())
     return Robot(
         model, src, params=params, payload_body=payload_body, lock=lock_map,
-        base_seed=base_seed, visual_factory=visual_factory,
+        base_seed=base_seed, visual_factory=visual_factory, joint_terms=terms,
     )
 
 

@@ -106,6 +106,7 @@ class Robot:
         lock: dict[str, float] | None = None,
         base_seed: int = 0,
         visual_factory: Callable[[], Any] | None = None,
+        joint_terms: tuple[str, ...] = (),
     ) -> None:
         self.model = model
         self.data = model.createData()
@@ -132,8 +133,35 @@ class Robot:
         if isinstance(params, Parameterization):
             self.parameterization = params
         else:
-            self.parameterization = self._make_parameterization(params, payload_body, base_seed)
-        self.theta = self.parameterization.theta_of(self.pi)
+            par = self._make_parameterization(params, payload_body, base_seed)
+            bad = [t for t in joint_terms if t not in _params.JOINT_TERMS]
+            if bad:
+                from ofsmc.errors import ConfigError
+
+                raise ConfigError(f"joint terms {bad} are unknown; expected some of "
+                                  f"{', '.join(_params.JOINT_TERMS)}")
+            if joint_terms:
+                par = par.with_joint_terms(joint_terms, self.joint_names)
+            self.parameterization = par
+        self.theta = np.concatenate(
+            [self.parameterization.theta_of(self.pi)]
+            + [self._joint_value(t) for t in self.parameterization.joint_terms])
+        # armature that no θ entry carries: crba/rnea count it, the inertial regressor does not
+        self._armature_known = (
+            np.asarray(model.armature, dtype=float).copy()
+            if "armature" not in self.parameterization.joint_terms
+            and np.any(np.asarray(model.armature) != 0) else None)
+
+    def _joint_value(self, term: str) -> FloatArray:
+        attr = {"viscous": "damping", "coulomb": "friction", "armature": "armature"}[term]
+        return np.asarray(getattr(self.model, attr), dtype=float).copy()
+
+    def friction_torque(self, v: ArrayLike) -> FloatArray:
+        """The model's joint friction ``F_v v + F_c tanh(v / 0.01)`` [N·m] (URDF ``<dynamics>``
+        damping and friction, or the estimated values), shape ``(nv,)``."""
+        v = as_vector("v", v, self.nv)
+        return (np.asarray(self.model.damping) * v
+                + np.asarray(self.model.friction) * _params.coulomb_sign(v))
 
     # ----------------------------------------------------------------------------------------
     # construction helpers
@@ -235,7 +263,7 @@ class Robot:
         .. math:: Y(q, v, v_r, a_r)\,\theta + \text{known} = M(q) a_r + C(q, v) v_r + g(q)
         """
         q, v, v_r, a_r = self._check4(q, v, v_r, a_r)
-        return self.parameterization.reduce(self._full_regressor(q, v, v_r, a_r))
+        return self.parameterization.regressor(self._full_regressor(q, v, v_r, a_r), v, a_r)
 
     def full_regressor(
         self, q: ArrayLike, v: ArrayLike, v_r: ArrayLike, a_r: ArrayLike
@@ -248,9 +276,8 @@ class Robot:
     ) -> FloatArray:
         """The part of ``M a_r + C(q, v) v_r + g`` not carried by θ: ``Y_full π0``, ``(nv,)``."""
         q, v, v_r, a_r = self._check4(q, v, v_r, a_r)
-        if not self.parameterization.has_known_part:
-            return np.zeros(self.nv)
-        return self._full_regressor(q, v, v_r, a_r) @ self.parameterization.pi0
+        known = self._regressor_and_known(q, v, v_r, a_r)[1]
+        return np.zeros(self.nv) if known is None else known
 
     def slotine_li_torque(
         self, q: ArrayLike, v: ArrayLike, v_r: ArrayLike, a_r: ArrayLike
@@ -333,9 +360,15 @@ class Robot:
         self, q: FloatArray, v: FloatArray, v_r: FloatArray, a_r: FloatArray
     ) -> tuple[FloatArray, FloatArray | None]:
         y_full = self._full_regressor(q, v, v_r, a_r)
+        return self.parameterization.regressor(y_full, v, a_r), self._known(y_full, a_r)
+
+    def _known(self, y_full: FloatArray, a_r: FloatArray) -> FloatArray | None:
+        """The torque no θ entry carries (``None`` when it is zero)."""
         par = self.parameterization
         known = y_full @ par.pi0 if par.has_known_part else None
-        return par.reduce(y_full), known
+        if self._armature_known is not None:
+            known = self._armature_known * a_r + (0.0 if known is None else known)
+        return known
 
     def _slotine_li_torque(
         self, q: FloatArray, v: FloatArray, v_r: FloatArray, a_r: FloatArray
@@ -365,6 +398,9 @@ class Robot:
         theta = as_vector("theta", theta, self.parameterization.size)
         model = self.model.copy()
         set_inertial_parameters(model, self.parameterization.pi(theta))
+        attrs = {"viscous": "damping", "coulomb": "friction", "armature": "armature"}
+        for term, values in self.parameterization.joint_values(theta).items():
+            setattr(model, attrs[term], np.asarray(values, dtype=float))
         if check:
             check_physical(model, what=f"{self.name} with theta={np.array2string(theta, 4)}")
         other = Robot(
@@ -375,12 +411,14 @@ class Robot:
         return other
 
     def with_parameterization(
-        self, params: str, *, payload_body: str | None = None, base_seed: int = 0
+        self, params: str, *, payload_body: str | None = None, base_seed: int = 0,
+        joint_terms: tuple[str, ...] = (),
     ) -> Robot:
         """The same robot estimated through another parameterization."""
         return Robot(
             self.model.copy(), self.source, params=params, payload_body=payload_body,
             lock=self.locked, base_seed=base_seed, visual_factory=self._visual_factory,
+            joint_terms=joint_terms,
         )
 
     @property

@@ -22,10 +22,21 @@ import numpy as np
 from ofsmc._validation import FloatArray, as_vector
 from ofsmc.errors import ConfigError
 
-__all__ = ["PARAMETERIZATIONS", "PI_NAMES", "Parameterization"]
+__all__ = ["COULOMB_VELOCITY", "JOINT_TERMS", "PARAMETERIZATIONS", "PI_NAMES",
+           "Parameterization", "coulomb_sign"]
 
 PI_NAMES = ("m", "mcx", "mcy", "mcz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
 PARAMETERIZATIONS = ("full", "masses", "payload", "base")
+#: optional per-joint columns: viscous friction F_v [N·m·s/rad], Coulomb friction F_c [N·m],
+#: rotor armature I_a [kg·m²]
+JOINT_TERMS = ("viscous", "coulomb", "armature")
+#: velocity scale of the smoothed Coulomb sign, tanh(v / COULOMB_VELOCITY) [rad/s]
+COULOMB_VELOCITY = 1e-2
+
+
+def coulomb_sign(v: FloatArray) -> FloatArray:
+    """The smoothed sign of Coulomb friction, ``tanh(v / 0.01 rad/s)`` (smooth for RK4)."""
+    return np.tanh(v / COULOMB_VELOCITY)
 
 
 @dataclass(frozen=True, eq=False)
@@ -39,6 +50,9 @@ class Parameterization:
         pi0: ``(10 N,)`` known parameters.
         columns: when ``P`` only selects columns of the identity, their indices (fast path).
         has_known_part: whether :math:`Y \pi_0` must be added to the torque (``payload`` only).
+        joint_terms: optional per-joint parameters appended to θ after the inertial ones, in
+            the order of :data:`JOINT_TERMS`: ``viscous`` (column ``diag(v)``), ``coulomb``
+            (``diag(tanh(v/0.01))``), ``armature`` (``diag(a_r)``).
     """
 
     kind: str
@@ -47,11 +61,39 @@ class Parameterization:
     pi0: FloatArray
     columns: np.ndarray | None
     has_known_part: bool
+    joint_terms: tuple[str, ...] = ()
 
     @property
     def size(self) -> int:
-        """Number of estimated parameters p."""
+        """Number of estimated parameters p (inertial and joint terms)."""
         return len(self.names)
+
+    @property
+    def inertial_size(self) -> int:
+        """Number of inertial entries of θ (they come first)."""
+        return self.P.shape[1]
+
+    def with_joint_terms(self, terms, joint_names) -> Parameterization:
+        """This parameterization with per-joint ``terms`` (a subset of :data:`JOINT_TERMS`)."""
+        import dataclasses
+
+        terms = tuple(t for t in JOINT_TERMS if t in terms)
+        suffix = {"viscous": "Fv", "coulomb": "Fc", "armature": "Ia"}
+        extra = tuple(f"{j}.{suffix[t]}" for t in terms for j in joint_names)
+        return dataclasses.replace(self, names=self.names[: self.inertial_size] + extra,
+                                   joint_terms=terms)
+
+    def regressor(self, y_full: FloatArray, v: FloatArray, a_r: FloatArray) -> FloatArray:
+        """The controller's regressor: :meth:`reduce` of ``y_full`` and the joint-term columns
+        at velocity ``v`` [rad/s] and reference acceleration ``a_r`` [rad/s²]."""
+        y = self.reduce(y_full)
+        if not self.joint_terms:
+            return y
+        cols = [y]
+        for term in self.joint_terms:
+            x = v if term == "viscous" else coulomb_sign(v) if term == "coulomb" else a_r
+            cols.append(np.diag(x))
+        return np.hstack(cols)
 
     def reduce(self, y_full: FloatArray) -> FloatArray:
         """The parameterization's regressor ``Y_full P`` from the full ``(nv, 10 N)`` one."""
@@ -62,9 +104,18 @@ class Parameterization:
         return y_full @ self.P
 
     def pi(self, theta: FloatArray) -> FloatArray:
-        """Full inertial parameters for ``theta``: ``pi0 + P theta``."""
+        """Full inertial parameters for ``theta``: ``pi0 + P theta`` (inertial part of θ)."""
         theta = as_vector("theta", theta, self.size)
-        return self.pi0 + self.P @ theta
+        return self.pi0 + self.P @ theta[: self.inertial_size]
+
+    def joint_values(self, theta: FloatArray) -> dict[str, FloatArray]:
+        """The joint-term parts of θ by name (``viscous``, ``coulomb``, ``armature``)."""
+        out, start = {}, self.inertial_size
+        nv = (self.size - start) // max(1, len(self.joint_terms))
+        for term in self.joint_terms:
+            out[term] = np.asarray(theta[start : start + nv], dtype=float)
+            start += nv
+        return out
 
     def theta_of(self, pi: FloatArray) -> FloatArray:
         """The θ that reproduces ``pi``'s torques (least squares through ``P``)."""

@@ -17,7 +17,8 @@ loop faster than 40 rad/s over the reference, 𝒦 and K are scaled down to 40 r
 observer (ε = 0.01, H1 = H2 = 1: 100 rad/s) stays 2.5× faster than the loop it feeds.
 Adaptation on ``masses``: Γ_i = θ_i [kg] (the paper's Γ = 10 for 10 kg) in the box
 [0.1 θ_i, 3 θ_i] with δ_i = 0.05 θ_i; on other parameterizations Γ_i = 0.1 ·
-max(|θ_i|, 0.01·max|θ|) with the box θ ± (|θ| + 0.1·max|θ|). Torque limits are the URDF's.
+max(|θ_i|, 0.01·max|θ|) with the box θ ± (|θ| + 0.1·max|θ|); friction and armature entries:
+Γ = 1 in [0, max(3x, 1)]. Torque limits are the URDF's.
 """
 
 from __future__ import annotations
@@ -62,15 +63,23 @@ def auto_spec(robot, spec: ControllerSpec, ref_spec) -> tuple[ControllerSpec, np
     scale = min(1.0, MAX_LOOP / loop)
     gains = SMCGains(lam=5.0, k_feedback=tuple(scale * OMEGA_S * m_eff),
                      k_switch=tuple(scale * SWITCH * m_eff), phi=phi)
-    theta = np.asarray(robot.theta, dtype=float)
-    if robot.parameterization.kind == "masses":
-        adaptation = AdaptationConfig(gamma=tuple(theta), lower=tuple(0.1 * theta),
-                                      upper=tuple(3.0 * theta), delta=tuple(0.05 * theta))
+    par = robot.parameterization
+    theta = np.asarray(robot.theta[: par.inertial_size], dtype=float)
+    if par.kind == "masses":
+        gamma, lower, upper = theta, 0.1 * theta, 3.0 * theta
+        delta = 0.05 * theta
     else:
         scale = np.maximum(np.abs(theta), 0.01 * np.abs(theta).max())
         width = np.abs(theta) + 0.1 * np.abs(theta).max()
-        adaptation = AdaptationConfig(gamma=tuple(0.1 * scale), lower=tuple(theta - width),
-                                      upper=tuple(theta + width), delta=tuple(0.05 * width))
+        gamma, lower, upper, delta = 0.1 * scale, theta - width, theta + width, 0.05 * width
+    # joint terms (friction, armature): Γ = 1, in [0, max(3 x, 1)]
+    extra = np.asarray(robot.theta[par.inertial_size:], dtype=float)
+    top = np.maximum(3.0 * extra, 1.0)
+    adaptation = AdaptationConfig(
+        gamma=tuple(np.concatenate([gamma, np.ones(extra.size)])),
+        lower=tuple(np.concatenate([lower, np.zeros(extra.size)])),
+        upper=tuple(np.concatenate([upper, top])),
+        delta=tuple(np.concatenate([delta, 0.05 * top])))
     smo_k = tuple(scale * OMEGA_S * m_eff)
     out = dataclasses.replace(spec, gains=gains, adaptation=adaptation, smo_k_feedback=smo_k)
     return out, amp, offset

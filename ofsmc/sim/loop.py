@@ -20,6 +20,7 @@ import pinocchio as pin
 from ofsmc._validation import FloatArray, as_vector, require_positive
 from ofsmc.control.base import Controller
 from ofsmc.errors import ConfigError, ShapeError
+from ofsmc.robot.params import coulomb_sign
 from ofsmc.sim.kernels import combine, stage
 from ofsmc.sim.result import Result
 from ofsmc.sim.sensors import NoiseConfig, Sensor
@@ -67,22 +68,29 @@ class SimConfig:
 
 
 class Plant:
-    """The robot with its true parameters, integrated by RK4 under a held torque."""
+    """The robot with its true parameters, integrated by RK4 under a held torque, with its joint
+    friction ``F_v q̇ + F_c tanh(q̇/0.01)`` (``pin.aba`` ignores ``model.damping/friction``)."""
 
     def __init__(self, robot) -> None:
         self.robot = robot
         self.nv = robot.nv
         self._model, self._data = robot.model, robot.data
         self._angles = robot._config_is_angles
+        # joint friction of the truth (URDF <dynamics> or set by with_theta); aba ignores it
+        self._damping = np.asarray(robot.model.damping, dtype=float).copy()
+        self._coulomb = np.asarray(robot.model.friction, dtype=float).copy()
+        self._friction = bool(np.any(self._damping != 0) or np.any(self._coulomb != 0))
 
     def accel(self, q: FloatArray, v: FloatArray, tau: FloatArray) -> FloatArray:
         qp = q if self._angles else self.robot._to_pin(q)
+        if self._friction:
+            tau = tau - self._damping * v - self._coulomb * coulomb_sign(v)
         return pin.aba(self._model, self._data, qp, v, tau)
 
     def rk4(self, q: FloatArray, v: FloatArray, tau: FloatArray, h: float
             ) -> tuple[FloatArray, FloatArray]:
         """One RK4 step of length ``h`` [s] with ``tau`` held."""
-        if self._angles:
+        if self._angles and not self._friction:
             model, data, aba = self._model, self._data, pin.aba
 
             def f(q_, v_, tau_):
