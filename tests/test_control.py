@@ -194,3 +194,14 @@ def test_shape_errors_against_the_robot() -> None:
         SlidingModeController(robot, ref, 1e-3, adaptation=AdaptationConfig(gamma=(1.0, 2.0, 3.0)))
     with pytest.raises(ShapeError, match="reference has 3 joints"):
         SlidingModeController(robot, FilteredSquareWave(3), 1e-3)
+
+
+def test_sliding_variables_closed_form(rng) -> None:
+    from ofsmc.control import sliding_variables
+
+    e1, e2, qd_d, qdd_d = rng.standard_normal((4, 3))
+    lam = np.array([1.0, 5.0, 2.0])
+    S, vr, ar = sliding_variables(e1, e2, lam, qd_d, qdd_d)
+    np.testing.assert_allclose(S, e2 + lam * e1, atol=1e-15)
+    np.testing.assert_allclose(vr, qd_d - lam * e1, atol=1e-15)
+    np.testing.assert_allclose(ar, qdd_d - lam * e2, atol=1e-15)

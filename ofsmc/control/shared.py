@@ -41,8 +41,17 @@ def sat(y: FloatArray) -> FloatArray:
 def sliding_variables(
     e1: FloatArray, e2: FloatArray, lam: FloatArray, qd_d: FloatArray, qdd_d: FloatArray
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """``(S, q̇_r, q̈_r)`` for position error ``e1`` [rad] and velocity error ``e2`` [rad/s]."""
-    return e2 + lam * e1, qd_d - lam * e1, qdd_d - lam * e2
+    """``(S, q̇_r, q̈_r)`` for position error ``e1`` [rad] and velocity error ``e2`` [rad/s]
+    (the arithmetic of :func:`ofsmc.control.kernels.sliding_pre`, which the controllers call)."""
+    e1, e2 = np.ascontiguousarray(e1, dtype=float), np.ascontiguousarray(e2, dtype=float)
+    n = e1.size
+    S, vr, ar, w1, w2 = (np.empty(n) for _ in range(5))
+    zero = np.zeros(n)
+    lam = np.broadcast_to(np.asarray(lam, dtype=float), (n,)).copy()
+    # with q = e1, q_d = 0 and v = e2 + q̇_d the kernel's errors are e1 and e2
+    kernels.sliding_pre(e1, e2 + qd_d, zero, np.ascontiguousarray(qd_d, dtype=float),
+                        np.ascontiguousarray(qdd_d, dtype=float), lam, S, vr, ar, w1, w2)
+    return S, vr, ar
 
 
 @dataclass(frozen=True)
