@@ -80,6 +80,9 @@ def get_argument_parser() -> argparse.ArgumentParser:
                    help="comma-separated robot names or URDF paths")
     p.add_argument("--controllers", default=",".join(DEFAULT_CONTROLLERS),
                    help="comma-separated NAME or NAME:VELOCITY (e.g. asmc:difference)")
+    p.add_argument("--velocity", default=None,
+                   help="velocity source for the state-feedback controllers listed without "
+                   "':VELOCITY' (true, difference, levant, linear)")
     p.add_argument("--seeds", type=int, default=1, help="run seeds 0…N−1 (default 1)")
     p.add_argument("--noise", default="0,1", help="noise levels, multiples of the paper's "
                    "(comma-separated; 1 = σ_q 1e-3 rad, σ_τ 0.5 N·m per 300 N·m of limit)")
@@ -318,6 +321,11 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
     robots = [r.strip() for r in args.robots.split(",") if r.strip()]
     controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
+    if args.velocity:
+        from ofsmc.control.factory import STATE_FEEDBACK
+
+        controllers = [f"{c}:{args.velocity}" if ":" not in c and c in STATE_FEEDBACK else c
+                       for c in controllers]
     for c in controllers:
         parse_controller(c)
     if args.duration is None or not args.duration > 0:

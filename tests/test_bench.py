@@ -77,6 +77,15 @@ def test_cli_json_and_csv(tmp_path: Path, capsys) -> None:
     assert csv_path.read_text().splitlines()[0].startswith("robot,controller,seed")
 
 
+def test_cli_velocity_applies_to_state_feedback(capsys) -> None:
+    code = main(["bench", "--robots", "two_link_planar", "--controllers", "asmc,aofbsmc",
+                 "--velocity", "levant", "--duration", "0.2", "--noise", "0", "--cache", "none",
+                 "--json"])
+    assert code == 0
+    assert [r["controller"] for r in json.loads(capsys.readouterr().out)] == [
+        "asmc:levant", "aofbsmc"]
+
+
 def test_cli_prints_a_table(tmp_path: Path, capsys) -> None:
     assert main(["bench", "--robots", "two_link_planar", "--controllers", "ct",
                  "--duration", "0.2", "--cache", "none"]) == 0

@@ -42,13 +42,16 @@ def get_scenario(name: str) -> Scenario:
 def default_scenario(robot: str, controller: str = "aofbsmc", *, velocity: str = "true",
                      params: str | None = None) -> Scenario:
     """The default experiment on any robot: the paper's AOFBSMC scenario (fig5 without its
-    noise: fig4) on ``two_link_planar``, else the per-robot defaults of
-    :mod:`ofsmc.scenarios.defaults` with the ``masses`` parameterization."""
+    noise: fig4; for ``smo-asmc`` the paper's fig7) on ``two_link_planar``, else the per-robot
+    defaults of :mod:`ofsmc.scenarios.defaults` with the ``masses`` parameterization."""
     from dataclasses import replace
 
     from ofsmc.control import ControllerSpec
 
     if robot == "two_link_planar" and params in (None, "masses"):
+        if controller == "smo-asmc":  # the paper's own SMO experiment (θ = (1, 2))
+            return replace(PAPER_SCENARIOS["fig7"], name=f"{robot}-smo-asmc",
+                           description="paper settings (Figs 7–11), smo-asmc")
         base = PAPER_SCENARIOS["fig4"]
         spec = replace(base.controller, name=controller, velocity=velocity)
         if controller not in ("asmc", "aofbsmc", "smo-asmc"):
