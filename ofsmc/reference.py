@@ -126,7 +126,7 @@ class FilteredSquareWave(Reference):
 
 
 @njit(cache=True)
-def _filtered_square(t, w, half, amp, off, q, qd, qdd):  # pragma: no cover - compiled
+def _filtered_square(t, w, half, amp, off, q, qd, qdd):
     n_jumps = math.floor(t / half) + 1 if t >= 0 else 0
     level = 1.0 if n_jumps % 2 == 1 else -1.0  # input level now (in units of amplitude)
     if n_jumps == 0:
@@ -177,7 +177,7 @@ class Sinusoid(Reference):
 
 
 @njit(cache=True)
-def _sinusoid(t, w, phase, offset, amp, aw, neg_aww, q, qd, qdd):  # pragma: no cover
+def _sinusoid(t, w, phase, offset, amp, aw, neg_aww, q, qd, qdd):
     for i in range(q.size):
         arg = w[i] * t + phase[i]
         s = math.sin(arg)
