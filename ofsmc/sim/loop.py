@@ -187,6 +187,8 @@ def simulate(plant_robot, controller: Controller, config: SimConfig | None = Non
             if k == 0:  # the controller's signals (reference, τ, S, θ̂, estimates...)
                 for name, value in signals.items():
                     extra[name] = np.empty((n, np.size(value)))
+                # time the loop from here: the first step may compile or load the kernels
+                wall0 = time.perf_counter()
             for name, arr in extra.items():
                 arr[k] = signals[name]
             for _ in range(substeps):
@@ -233,7 +235,7 @@ def simulate(plant_robot, controller: Controller, config: SimConfig | None = Non
         "noise": cfg.noise.as_dict(),
         "tau_max": tau_max,
         "wall_time": wall,
-        "real_time_factor": (k_done * dt) / wall if wall > 0 else float("inf"),
+        "real_time_factor": (max(k_done - 1, 0) * dt) / wall if wall > 0 else float("inf"),
         "versions": _versions(),
     }
     info.update(meta or {})
