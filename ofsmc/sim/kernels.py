@@ -6,6 +6,8 @@ more than allocating them in NumPy.
 
 from __future__ import annotations
 
+import math
+
 from numba import njit
 
 __all__ = ["combine", "stage"]
@@ -26,3 +28,10 @@ def combine(q, v, v2, v3, v4, a1, a2, a3, a4, h, qo, vo):
     for i in range(q.size):
         qo[i] = q[i] + h6 * (v[i] + 2.0 * (v2[i] + v3[i]) + v4[i])
         vo[i] = v[i] + h6 * (a1[i] + 2.0 * (a2[i] + a3[i]) + a4[i])
+
+
+@njit(cache=True)
+def minus_friction(tau, v, damping, coulomb, v_scale, out):
+    """``out = τ − F_v v − F_c tanh(v / v_scale)``: the torque left after joint friction."""
+    for i in range(tau.size):
+        out[i] = tau[i] - damping[i] * v[i] - coulomb[i] * math.tanh(v[i] / v_scale)

@@ -20,8 +20,8 @@ import pinocchio as pin
 from ofsmc._validation import FloatArray, as_vector, require_positive
 from ofsmc.control.base import Controller
 from ofsmc.errors import ConfigError, ShapeError
-from ofsmc.robot.params import coulomb_sign
-from ofsmc.sim.kernels import combine, stage
+from ofsmc.robot.params import COULOMB_VELOCITY
+from ofsmc.sim.kernels import combine, minus_friction, stage
 from ofsmc.sim.result import Result
 from ofsmc.sim.sensors import NoiseConfig, Sensor
 
@@ -84,7 +84,9 @@ class Plant:
     def accel(self, q: FloatArray, v: FloatArray, tau: FloatArray) -> FloatArray:
         qp = q if self._angles else self.robot._to_pin(q)
         if self._friction:
-            tau = tau - self._damping * v - self._coulomb * coulomb_sign(v)
+            net = np.empty(self.nv)
+            minus_friction(tau, v, self._damping, self._coulomb, COULOMB_VELOCITY, net)
+            tau = net
         return pin.aba(self._model, self._data, qp, v, tau)
 
     def rk4(self, q: FloatArray, v: FloatArray, tau: FloatArray, h: float
