@@ -86,3 +86,12 @@ def test_unknown_joint_term() -> None:
     robot = ofsmc.load_robot("two_link_planar")
     with pytest.raises(ConfigError, match="joint terms \\['stiction'\\] are unknown"):
         robot.with_parameterization("masses", joint_terms=("stiction",))
+
+
+def test_urdf_friction_applies_only_on_request() -> None:
+    """Pinocchio ignores <dynamics>; so does the plant unless friction is modelled."""
+    z1 = ofsmc.load_robot("z1")
+    assert np.any(np.asarray(z1.model.damping) > 0)
+    assert not Plant(z1)._friction
+    assert Plant(z1, friction=True)._friction
+    assert Plant(ofsmc.load_robot("z1", params="masses", friction=True))._friction

@@ -68,10 +68,16 @@ class SimConfig:
 
 
 class Plant:
-    """The robot with its true parameters, integrated by RK4 under a held torque, with its joint
-    friction ``F_v q̇ + F_c tanh(q̇/0.01)`` (``pin.aba`` ignores ``model.damping/friction``)."""
+    """The robot with its true parameters, integrated by RK4 under a held torque.
 
-    def __init__(self, robot) -> None:
+    Joint friction ``F_v q̇ + F_c tanh(q̇/0.01)`` (``model.damping``/``model.friction``, which
+    ``pin.aba`` ignores) is applied when the robot was loaded with ``friction=True`` (its θ then
+    carries the friction), or when ``friction=True`` is passed here. Otherwise the URDF's
+    ``<dynamics>`` values are ignored, as Pinocchio does: z1's and xarm7's (up to 10 N·m·s/rad on
+    wrists of 1e-4 kg·m²) make the plant far too stiff for RK4 at 1 ms.
+    """
+
+    def __init__(self, robot, friction: bool | None = None) -> None:
         self.robot = robot
         self.nv = robot.nv
         self._model, self._data = robot.model, robot.data
@@ -79,7 +85,11 @@ class Plant:
         # joint friction of the truth (URDF <dynamics> or set by with_theta); aba ignores it
         self._damping = np.asarray(robot.model.damping, dtype=float).copy()
         self._coulomb = np.asarray(robot.model.friction, dtype=float).copy()
-        self._friction = bool(np.any(self._damping != 0) or np.any(self._coulomb != 0))
+        if friction is None:
+            terms = robot.parameterization.joint_terms
+            friction = "viscous" in terms or "coulomb" in terms
+        self._friction = bool(friction) and bool(
+            np.any(self._damping != 0) or np.any(self._coulomb != 0))
 
     def accel(self, q: FloatArray, v: FloatArray, tau: FloatArray) -> FloatArray:
         qp = q if self._angles else self.robot._to_pin(q)
