@@ -27,6 +27,8 @@ __all__ = ["Robot"]
 log = logging.getLogger(__name__)
 
 _F64 = np.dtype(np.float64)
+#: the pinocchio.Model field holding each joint term of θ
+_MODEL_FIELD = {"viscous": "damping", "coulomb": "friction", "armature": "armature"}
 
 
 def inertial_parameters(model: pin.Model) -> FloatArray:
@@ -153,8 +155,7 @@ class Robot:
             and np.any(np.asarray(model.armature) != 0) else None)
 
     def _joint_value(self, term: str) -> FloatArray:
-        attr = {"viscous": "damping", "coulomb": "friction", "armature": "armature"}[term]
-        return np.asarray(getattr(self.model, attr), dtype=float).copy()
+        return np.asarray(getattr(self.model, _MODEL_FIELD[term]), dtype=float).copy()
 
     def friction_torque(self, v: ArrayLike) -> FloatArray:
         """The model's joint friction ``F_v v + F_c tanh(v / 0.01)`` [N·m] (URDF ``<dynamics>``
@@ -398,9 +399,8 @@ class Robot:
         theta = as_vector("theta", theta, self.parameterization.size)
         model = self.model.copy()
         set_inertial_parameters(model, self.parameterization.pi(theta))
-        attrs = {"viscous": "damping", "coulomb": "friction", "armature": "armature"}
         for term, values in self.parameterization.joint_values(theta).items():
-            setattr(model, attrs[term], np.asarray(values, dtype=float))
+            setattr(model, _MODEL_FIELD[term], np.asarray(values, dtype=float))
         if check:
             check_physical(model, what=f"{self.name} with theta={np.array2string(theta, 4)}")
         other = Robot(
