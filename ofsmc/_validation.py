@@ -12,18 +12,36 @@ from ofsmc.errors import ConfigError, ShapeError
 FloatArray = NDArray[np.float64]
 
 
-def as_vector(name: str, value: ArrayLike, size: int) -> FloatArray:
-    """Return ``value`` as a finite float vector of length ``size``.
+def as_vector(name: str, value: ArrayLike, size: int, *,
+              error: type[Exception] = ShapeError) -> FloatArray:
+    """Return ``value`` as a finite, contiguous float vector of length ``size``.
+
+    Lists, tuples and arrays of any real dtype are accepted; the result may share memory with
+    ``value`` when it already is a contiguous float array.
 
     Raises:
-        ShapeError: naming the argument, the expected and the found shape.
+        ShapeError: wrong shape or not numbers, naming the argument, the expected and the found
+            shape.
+        error: (default ``ShapeError``) non-finite entries.
     """
-    arr = np.asarray(value, dtype=float)
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as err:
+        raise ShapeError(
+            f"{name}: expected {size} real numbers but found {_describe(value)} ({err})"
+        ) from None
     if arr.shape != (size,):
         raise ShapeError(f"{name}: expected shape ({size},) but found {arr.shape}")
     if not np.all(np.isfinite(arr)):
-        raise ShapeError(f"{name}: expected finite values but found {arr}")
+        raise error(f"{name}: expected finite values but found {arr}")
+    if not arr.flags.c_contiguous:
+        arr = np.ascontiguousarray(arr)
     return arr
+
+
+def _describe(value: Any) -> str:
+    text = repr(value)
+    return f"{type(value).__name__} {text[:60]}{'…' if len(text) > 60 else ''}"
 
 
 def broadcast_vector(name: str, value: ArrayLike, size: int) -> FloatArray:

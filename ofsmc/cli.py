@@ -351,14 +351,14 @@ def cmd_bench(args: argparse.Namespace) -> int:
     if args.csv:
         from pathlib import Path
 
-        from ofsmc.scenarios.reproduce import write_text_atomic
+        from ofsmc._files import atomic_write
 
         buf = io.StringIO()
         keys = [k for k in table[0] if k != "rms_error_joints"]
         writer = csv.DictWriter(buf, fieldnames=keys, extrasaction="ignore")
         writer.writeheader()
         writer.writerows(table)
-        write_text_atomic(Path(args.csv), buf.getvalue())
+        atomic_write(Path(args.csv), buf.getvalue())
     if args.json:
         print(json.dumps(table))
     else:

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 __all__ = [
     "ConfigError",
+    "MeasurementError",
     "OfsmcError",
+    "OutputError",
     "ResultFileError",
     "RobotLoadError",
     "RobotModelError",
@@ -18,6 +20,16 @@ class OfsmcError(Exception):
 
 class ShapeError(OfsmcError, ValueError):
     """An array argument has the wrong shape or holds non-finite values."""
+
+
+class MeasurementError(OfsmcError, ValueError):
+    """A sample given to a controller or observer is unusable (non-finite value, time not
+    increasing). Raised before any state is touched: the caller can hold the last torque or
+    stop, and the next good sample continues as if the bad one never came."""
+
+
+class OutputError(OfsmcError, OSError):
+    """An output file or folder cannot be written (checked before a long run starts)."""
 
 
 class ConfigError(OfsmcError, ValueError):

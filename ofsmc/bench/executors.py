@@ -13,6 +13,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+from ofsmc._files import atomic_write
 from ofsmc.bench.sweep import BenchRow, run_row
 from ofsmc.errors import ConfigError, OfsmcError
 
@@ -48,9 +49,7 @@ class RowCache:
         path = self._path(row)
         if path is None:
             return
-        tmp = path.with_suffix(f".{os.getpid()}.tmp")
-        tmp.write_text(json.dumps(value))
-        os.replace(tmp, path)
+        atomic_write(path, json.dumps(value))
 
 
 def _worker_init() -> None:

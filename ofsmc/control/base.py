@@ -6,8 +6,11 @@ from abc import ABC, abstractmethod
 
 import numpy as np
 
-from ofsmc._validation import FloatArray
+from numpy.typing import ArrayLike
+
+from ofsmc._validation import FloatArray, as_vector
 from ofsmc.control.shared import TorqueLimit
+from ofsmc.errors import ConfigError, MeasurementError
 from ofsmc.observers.base import Observer, ReferenceSample
 from ofsmc.reference import Reference
 
@@ -61,27 +64,96 @@ class Controller(ABC):
     def reset(self, q0: FloatArray, v0: FloatArray | None = None, t0: float = 0.0) -> None:
         """Start at time ``t0`` [s] from the plant's state (observers start at ``q0`` and the
         reference velocity, i.e. ê(0) = e(0) with zero velocity error, unless ``v0`` is
-        given)."""
+        given). Must be called before the first :meth:`step`."""
+        nv = self.robot.nv
+        t0 = _as_time(t0)
+        q0 = as_vector("q0", q0, nv, error=MeasurementError)
+        v0 = None if v0 is None else as_vector("v0", v0, nv, error=MeasurementError)
         qd, qd_d, qdd_d = self.reference(t0)
         if self.observer is not None:
             ref = ReferenceSample(qd, qd_d, qdd_d)
-            self.observer.reset(np.asarray(q0, dtype=float),
-                                qd_d.copy() if v0 is None else np.asarray(v0, dtype=float), ref)
+            self.observer.reset(q0.copy(), qd_d.copy() if v0 is None else v0.copy(), ref)
+        self._t_last: float | None = None
+        self._t0 = t0
 
-    def step(self, t: float, q_measured: FloatArray, v_measured: FloatArray | None = None
+    def step(self, t: float, q_measured: ArrayLike, v_measured: ArrayLike | None = None
              ) -> FloatArray:
-        """The torque [N·m] to hold over ``[t, t + dt)`` given the samples at ``t``."""
+        """The torque [N·m] to hold over ``[t, t + dt)`` given the samples at ``t``.
+
+        Every input is checked before any state changes: ``q_measured`` (and ``v_measured``
+        when given) must be finite vectors of length ``nv`` (``ShapeError`` for a wrong shape,
+        :class:`~ofsmc.errors.MeasurementError` for NaN/inf), and ``t`` finite, ≥ the ``t0`` of
+        :meth:`reset` and later than the previous step's. A sample whose torque or new state
+        comes out non-finite (e.g. a finite but absurd position) is rejected the same way, with
+        the controller's state restored: one bad sample never poisons θ̂ or an observer, and
+        the caller can hold the last torque or stop.
+        """
+        if not hasattr(self, "_t0"):
+            raise ConfigError(
+                f"{self.name}: call reset(q0) with the robot's current position before the first "
+                "step() (the observers and the time check start there)"
+            )
+        t = _as_time(t)
+        last = self._t_last
+        if last is None:
+            if t < self._t0:
+                raise MeasurementError(f"t={t!r} is before the reset time t0={self._t0!r}")
+        elif not t > last:
+            raise MeasurementError(
+                f"t={t!r} must be later than the previous step's t={last!r} (time went "
+                f"{'back' if t < last else 'nowhere'})"
+            )
+        nv = self.robot.nv
+        q_measured = as_vector("q_measured", q_measured, nv, error=MeasurementError)
+        if v_measured is not None:
+            v_measured = as_vector("v_measured", v_measured, nv, error=MeasurementError)
+        elif self.observer is None:
+            raise ConfigError(f"{self.name} has no velocity observer, so step() needs v_measured")
+        saved = self._save()
+        try:
+            tau = self._step(t, q_measured, v_measured)
+        except BaseException:
+            self._restore(saved)
+            raise
+        if not (np.all(np.isfinite(tau)) and self._state_is_finite()):
+            self._restore(saved)
+            raise MeasurementError(
+                f"{self.name}: the sample at t={t:g} s (q_measured={q_measured}) gives a "
+                "non-finite torque or state; it was rejected and the state kept"
+            )
+        self._t_last = t
+        return tau
+
+    def _save(self) -> tuple:
+        # Every law here assigns new arrays to its state (never writes into them), so shallow
+        # copies of the attribute dictionaries are a complete, cheap snapshot.
+        obs = self.observer
+        return (dict(self.__dict__), dict(self.signals),
+                None if obs is None else dict(obs.__dict__))
+
+    def _restore(self, saved: tuple) -> None:
+        own, signals, obs = saved
+        self.__dict__.clear()
+        self.__dict__.update(own)
+        self.signals.clear()
+        self.signals.update(signals)
+        if obs is not None and self.observer is not None:
+            self.observer.__dict__.clear()
+            self.observer.__dict__.update(obs)
+
+    def _state_is_finite(self) -> bool:
+        theta = getattr(self, "theta_hat", None)
+        if theta is not None and not np.all(np.isfinite(theta)):
+            return False
+        return self.observer is None or self.observer.is_finite()
+
+    def _step(self, t: float, q_measured: FloatArray, v_measured: FloatArray | None
+              ) -> FloatArray:
         qd, qd_d, qdd_d = self.reference(t)
         sig = self.signals
         sig["q_d"], sig["qd_d"], sig["qdd_d"] = qd, qd_d, qdd_d
         observer = self.observer
         if observer is None:
-            if v_measured is None:
-                from ofsmc.errors import ConfigError
-
-                raise ConfigError(
-                    f"{self.name} has no velocity observer, so step() needs v_measured"
-                )
             q_use, v_use = q_measured, v_measured
         else:
             q_hat, v_hat = observer.update(q_measured, ReferenceSample(qd, qd_d, qdd_d))
@@ -105,3 +177,13 @@ class Controller(ABC):
                  qd: FloatArray, qd_d: FloatArray, qdd_d: FloatArray) -> FloatArray:
         """The control law before saturation. ``q`` and ``v`` are the position and velocity the
         law uses (estimates for output feedback); ``q_meas`` is the measurement."""
+
+
+def _as_time(t) -> float:
+    try:
+        t = float(t)
+    except (TypeError, ValueError):
+        raise MeasurementError(f"t={t!r}: expected a time in [s] (a finite number)") from None
+    if not np.isfinite(t):
+        raise MeasurementError(f"t={t!r}: expected a finite time in [s]")
+    return t

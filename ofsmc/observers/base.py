@@ -7,7 +7,10 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ofsmc._validation import FloatArray
+from numpy.typing import ArrayLike
+
+from ofsmc._validation import FloatArray, as_vector
+from ofsmc.errors import ConfigError, MeasurementError
 
 __all__ = ["Observer", "ReferenceSample"]
 
@@ -26,7 +29,8 @@ class ReferenceSample(NamedTuple):
 class Observer(ABC):
     """Estimates joint positions and velocities from sampled position measurements.
 
-    Subclasses implement :meth:`reset` and :meth:`update`. ``update`` is called once per control
+    Subclasses implement :meth:`_reset` and :meth:`_update`; the public :meth:`reset` and
+    :meth:`update` check their inputs once, so the arithmetic never sees an unchecked size. ``update`` is called once per control
     sample with the measured position (and the reference, for observers in error coordinates);
     it returns ``(q̂, q̂̇)`` at that sample. Observers that use the torque (``needs_torque``)
     receive the torque commanded for the coming sample through :meth:`input`.
@@ -45,16 +49,41 @@ class Observer(ABC):
         self.nv = nv
         self.dt = dt
 
-    @abstractmethod
-    def reset(self, q0: FloatArray, v0: FloatArray | None = None,
+    def reset(self, q0: ArrayLike, v0: ArrayLike | None = None,
               ref: ReferenceSample | None = None) -> None:
-        """Start from position ``q0`` [rad] and velocity ``v0`` [rad/s] (default 0)."""
+        """Start from position ``q0`` [rad] and velocity ``v0`` [rad/s] (default 0); must come
+        before the first :meth:`update`."""
+        q0 = as_vector("q0", q0, self.nv, error=MeasurementError)
+        v0 = None if v0 is None else as_vector("v0", v0, self.nv, error=MeasurementError)
+        self._reset(q0.copy(), None if v0 is None else v0.copy(), ref)
+        self._ready = True
+
+    def update(
+        self, q_meas: ArrayLike, ref: ReferenceSample | None = None
+    ) -> tuple[FloatArray, FloatArray]:
+        """Take the measurement at this sample (a finite vector of length ``nv``); return
+        ``(q̂, q̂̇)``."""
+        if not getattr(self, "_ready", False):
+            raise ConfigError(f"{type(self).__name__}: call reset(q0) before the first update()")
+        return self._update(as_vector("q_meas", q_meas, self.nv, error=MeasurementError), ref)
+
+    def is_finite(self) -> bool:
+        """Whether every array of the observer's state is finite (checked after each step)."""
+        for value in self.__dict__.values():
+            if isinstance(value, np.ndarray) and value.dtype.kind == "f" \
+                    and not np.all(np.isfinite(value)):
+                return False
+        return True
 
     @abstractmethod
-    def update(
-        self, q_meas: FloatArray, ref: ReferenceSample | None = None
-    ) -> tuple[FloatArray, FloatArray]:
-        """Take the measurement at this sample; return ``(q̂, q̂̇)``."""
+    def _reset(self, q0: FloatArray, v0: FloatArray | None,
+               ref: ReferenceSample | None) -> None:
+        """Set the initial state (``q0``, ``v0`` checked copies)."""
+
+    @abstractmethod
+    def _update(self, q_meas: FloatArray, ref: ReferenceSample | None
+                ) -> tuple[FloatArray, FloatArray]:
+        """The update with a checked measurement."""
 
     def input(self, tau: FloatArray) -> None:  # noqa: B027 - optional hook
         """The torque [N·m] held over the coming sample (used by model-based observers)."""

@@ -32,12 +32,12 @@ class BackwardDifference(Observer):
     This is what the paper's noisy ASMC uses: noise of σ on q gives ~√2 σ / dt on v̂.
     """
 
-    def reset(self, q0: FloatArray, v0: FloatArray | None = None,
+    def _reset(self, q0: FloatArray, v0: FloatArray | None = None,
               ref: ReferenceSample | None = None) -> None:
         self._prev: FloatArray | None = None
         self._v0 = zeros_if_none(v0, self.nv)
 
-    def update(
+    def _update(
         self, q_meas: FloatArray, ref: ReferenceSample | None = None
     ) -> tuple[FloatArray, FloatArray]:
         if self._prev is None:
@@ -85,13 +85,13 @@ class LevantDifferentiator(Observer):
         self._z1 = np.zeros(nv)
         self._started = False
 
-    def reset(self, q0: FloatArray, v0: FloatArray | None = None,
+    def _reset(self, q0: FloatArray, v0: FloatArray | None = None,
               ref: ReferenceSample | None = None) -> None:
         self._z0 = np.asarray(q0, dtype=float).copy()
         self._z1 = zeros_if_none(v0, self.nv)
         self._held: FloatArray | None = None
 
-    def update(
+    def _update(
         self, q_meas: FloatArray, ref: ReferenceSample | None = None
     ) -> tuple[FloatArray, FloatArray]:
         if self._held is not None:  # propagate over the last sample with the held measurement

@@ -103,7 +103,7 @@ class LinearObserver(Observer):
         self._f_held: FloatArray | None = None
         self._last: tuple = (None, None, None)
 
-    def reset(self, q0: FloatArray, v0: FloatArray | None = None,
+    def _reset(self, q0: FloatArray, v0: FloatArray | None = None,
               ref: ReferenceSample | None = None) -> None:
         q0 = np.asarray(q0, dtype=float)
         v0 = zeros_if_none(v0, self.nv)
@@ -113,7 +113,7 @@ class LinearObserver(Observer):
         self._e1_held = None
         self._f_held = None
 
-    def update(
+    def _update(
         self, q_meas: FloatArray, ref: ReferenceSample | None = None
     ) -> tuple[FloatArray, FloatArray]:
         held, f_held = self._e1_held, self._f_held

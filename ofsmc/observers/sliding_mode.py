@@ -64,14 +64,14 @@ class SlidingModeObserver(Observer):
         self.v_comp = np.zeros(nv)
         self.e_tilde = np.zeros(nv)
 
-    def reset(self, q0: FloatArray, v0: FloatArray | None = None,
+    def _reset(self, q0: FloatArray, v0: FloatArray | None = None,
               ref: ReferenceSample | None = None) -> None:
         self.q1 = np.asarray(q0, dtype=float).copy()
         self.q2 = zeros_if_none(v0, self.nv)
         self._q = self.q1.copy()
         self._ref: ReferenceSample | None = ref
 
-    def update(
+    def _update(
         self, q_meas: FloatArray, ref: ReferenceSample | None = None
     ) -> tuple[FloatArray, FloatArray]:
         self._q = np.asarray(q_meas, dtype=float).copy()

@@ -3,28 +3,18 @@
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from ofsmc._files import atomic_write
 from ofsmc.scenarios.base import run_scenario
 from ofsmc.scenarios.claims import CLAIM_RUNS, claims_markdown, evaluate_claims
 from ofsmc.scenarios.paper import PAPER_SCENARIOS
 
-__all__ = ["run_paper_scenarios", "write_paper", "write_text_atomic"]
-
-
-def write_text_atomic(path: Path, text: str) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    with os.fdopen(fd, "w") as fh:
-        fh.write(text)
-    os.replace(tmp, path)
-    return path
+__all__ = ["run_paper_scenarios", "write_paper"]
 
 
 def run_paper_scenarios(*, duration: float | None = None,
@@ -77,10 +67,10 @@ def write_paper(out: str | Path, *, duration: float | None = None, save_results:
                                out / "eps.png", "The paper's observer ε = 0.05 vs ε = 0.01 "
                                "(AOFBSMC, no noise)"))
     claims = evaluate_claims(runs)
-    write_text_atomic(out / "claims.json",
+    atomic_write(out / "claims.json",
                       json.dumps([{"id": c.id, "claim": c.claim, "measured": c.measured,
                                    "holds": c.holds} for c in claims], indent=2) + "\n")
-    write_text_atomic(out / "claims.md", claims_markdown(claims))
+    atomic_write(out / "claims.md", claims_markdown(claims))
     if save_results:
         for name, res in runs.items():
             res.save(out / "runs" / f"{name}.npz")

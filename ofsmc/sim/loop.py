@@ -19,7 +19,7 @@ import pinocchio as pin
 
 from ofsmc._validation import FloatArray, as_vector, require_positive
 from ofsmc.control.base import Controller
-from ofsmc.errors import ConfigError, ShapeError
+from ofsmc.errors import ConfigError, MeasurementError, ShapeError
 from ofsmc.robot.params import COULOMB_VELOCITY
 from ofsmc.sim.kernels import combine, minus_friction, stage
 from ofsmc.sim.result import Result
@@ -214,6 +214,10 @@ def simulate(plant_robot, controller: Controller, config: SimConfig | None = Non
                 break
             if progress is not None and k % every == 0:
                 progress(k, n)
+    except MeasurementError as err:  # the controller refused the sample: the loop diverged
+        status, k_done = "diverged", k
+        message = f"the controller rejected the sample at t = {k * dt:.4f} s: {err}"
+        log.warning("%s: %s", controller.name, message)
     except KeyboardInterrupt:
         status, k_done = "interrupted", k
         message = f"interrupted by the user at t = {k * dt:.4f} s"

@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-import os
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
+
+from ofsmc._files import atomic_write
 
 __all__ = ["figure", "plot_run", "save_figure"]
 
@@ -24,17 +24,10 @@ def save_figure(fig, path: str | Path, dpi: int = 110) -> Path:
     """Save atomically (temporary file, then rename) and close the figure."""
     import matplotlib.pyplot as plt
 
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".png", dir=path.parent)
-    os.close(fd)
     try:
-        fig.savefig(tmp, dpi=dpi)
-        os.replace(tmp, path)
+        return atomic_write(Path(path), lambda fh: fig.savefig(fh, dpi=dpi, format="png"))
     finally:
-        Path(tmp).unlink(missing_ok=True)
         plt.close(fig)
-    return path
 
 
 def plot_run(result, path: str | Path, *, joints: Sequence[int] | None = None,

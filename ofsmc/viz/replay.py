@@ -9,8 +9,6 @@ paths are drawn as lines. Several results are drawn side by side, offset along y
 from __future__ import annotations
 
 import logging
-import os
-import tempfile
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -19,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from ofsmc._files import atomic_write
 from ofsmc.errors import OfsmcError, RobotLoadError
 
 __all__ = [
@@ -297,15 +296,7 @@ def write_html(results, path: str | Path, *, fps: float = 30.0, speed: float = 1
     _scale_meshes(viewer, drawn)
     anim, n_frames = _animate(viewer, drawn, results, fps, speed)
     viewer.set_animation(anim, play=True, repetitions=LOOP)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(viewer.window.html())
-        os.replace(tmp, path)
-    finally:
-        Path(tmp).unlink(missing_ok=True)
+    path = atomic_write(Path(path), viewer.window.html())
     log.info("wrote %s (%d frames, %.1f MB)", path, n_frames, path.stat().st_size / 1e6)
     return path
 
