@@ -138,7 +138,7 @@ def _scenario_from_args(args: argparse.Namespace):
     """The scenario the ``run`` options describe (a named one, or the robot's default)."""
     from dataclasses import replace
 
-    from ofsmc.scenarios import PAPER_NOISE, default_scenario, get_scenario, override, parse_value
+    from ofsmc.scenarios import PAPER_NOISE, default_scenario, get_scenario, override
     from ofsmc.sim import NoiseConfig
 
     if args.scenario:
@@ -184,9 +184,9 @@ def _scenario_from_args(args: argparse.Namespace):
         if not sep:
             raise ConfigError(f"--set {item!r}: expected FIELD=VALUE")
         try:
-            scn = override(scn, key.strip(), parse_value(value))
-        except TypeError as err:
-            raise ConfigError(f"--set {item!r}: {err}") from err
+            scn = override(scn, key.strip(), value.strip())
+        except ConfigError as err:
+            raise ConfigError(f"--set {key.strip()}: {err}") from None
     return scn
 
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 
 import numpy as np
-
 from numpy.typing import ArrayLike
 
 from ofsmc._validation import FloatArray, as_vector

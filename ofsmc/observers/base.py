@@ -6,7 +6,6 @@ from abc import ABC, abstractmethod
 from typing import NamedTuple
 
 import numpy as np
-
 from numpy.typing import ArrayLike
 
 from ofsmc._validation import FloatArray, as_vector
@@ -30,8 +29,9 @@ class Observer(ABC):
     """Estimates joint positions and velocities from sampled position measurements.
 
     Subclasses implement :meth:`_reset` and :meth:`_update`; the public :meth:`reset` and
-    :meth:`update` check their inputs once, so the arithmetic never sees an unchecked size. ``update`` is called once per control
-    sample with the measured position (and the reference, for observers in error coordinates);
+    :meth:`update` check their inputs once, so the arithmetic never sees an unchecked size.
+    ``update`` is called once per control sample with the measured position (and the reference,
+    for observers in error coordinates);
     it returns ``(q̂, q̂̇)`` at that sample. Observers that use the torque (``needs_torque``)
     receive the torque commanded for the coming sample through :meth:`input`.
 

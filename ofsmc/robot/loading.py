@@ -6,7 +6,9 @@ the URDF's own terms; Pinocchio builds the dynamics model, locks joints and load
 
 from __future__ import annotations
 
+import io
 import logging
+import re
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 
@@ -14,7 +16,7 @@ import numpy as np
 import pinocchio as pin
 
 from ofsmc.errors import RobotLoadError, RobotModelError
-from ofsmc.robot.model import Robot, check_physical
+from ofsmc.robot.model import Robot, check_physical, repair_inertias
 from ofsmc.robot.sources import RobotSource, resolve_source
 
 __all__ = ["load_robot"]
@@ -34,6 +36,7 @@ def load_robot(
     base_seed: int = 0,
     friction: bool = False,
     armature: bool = False,
+    inertia: str = "check",
 ) -> Robot:
     """Load a fixed-base arm.
 
@@ -52,6 +55,11 @@ def load_robot(
             ``diag(v)`` and ``diag(tanh(v / 0.01 rad/s))``; initial values from the URDF's
             ``<dynamics damping friction>``).
         armature: append per-joint rotor armature I_a to θ (column ``diag(a_r)``).
+        inertia: ``"check"`` (default) refuses a body whose rotational inertia is not physical;
+            ``"repair"`` moves each such body to the nearest physical inertia (principal moments
+            projected onto ``I1 + I2 ≥ I3``, ``I ≥ 0``, axes and mass kept, see
+            :func:`~ofsmc.robot.model.repair_inertias`), logs every change and keeps the list in
+            ``robot.inertia_repairs``.
 
     Raises:
         RobotLoadError: unknown name, missing file, malformed XML.
@@ -65,6 +73,12 @@ def load_robot(
     model, locked_ids, q_ref = _reduce(full_model, lock_map)
     if model.nv == 0:
         raise RobotModelError(f"{src.urdf}: every joint is locked; nothing is left to control")
+    if inertia not in ("check", "repair"):
+        from ofsmc.errors import ConfigError
+
+        raise ConfigError(f"inertia={inertia!r} must be 'check' (refuse non-physical bodies) or "
+                          "'repair' (move them to the nearest physical inertia)")
+    repairs = repair_inertias(model, what=str(src.urdf)) if inertia == "repair" else []
     check_physical(model, what=str(src.urdf))
 
     def visual_factory(kind: pin.GeometryType = pin.GeometryType.VISUAL) -> pin.GeometryModel:
@@ -81,10 +95,12 @@ def load_robot(
         return geom
 
     terms = (("viscous", "coulomb") if friction else ()) + (("armature",) if armature else ())
-    return Robot(
+    robot = Robot(
         model, src, params=params, payload_body=payload_body, lock=lock_map,
         base_seed=base_seed, visual_factory=visual_factory, joint_terms=terms,
     )
+    robot.inertia_repairs = repairs
+    return robot
 
 
 def _check_urdf(src: RobotSource) -> dict[str, tuple[str, float, float] | None]:
@@ -95,13 +111,15 @@ def _check_urdf(src: RobotSource) -> dict[str, tuple[str, float, float] | None]:
     import yourdfpy
     from lxml import etree
 
+    text = _read_xml(src.urdf)
     try:  # strict parse first: yourdfpy silently recovers from broken XML
-        etree.parse(str(src.urdf), etree.XMLParser(recover=False))
+        root = etree.fromstring(text, etree.XMLParser(recover=False))
     except etree.XMLSyntaxError as err:
         raise RobotLoadError(f"{src.urdf}: malformed XML ({err})") from err
+    _check_values(root, src.urdf)
     try:
         urdf = yourdfpy.URDF.load(
-            str(src.urdf), build_scene_graph=False, load_meshes=False,
+            io.BytesIO(text), build_scene_graph=False, load_meshes=False,
             build_collision_scene_graph=False, load_collision_meshes=False,
         )
     except etree.XMLSyntaxError as err:
@@ -139,6 +157,101 @@ def _check_urdf(src: RobotSource) -> dict[str, tuple[str, float, float] | None]:
     return movable
 
 
+_XML_DECL = re.compile(rb"^(\s*<\?xml[^>]*?version\s*=\s*)(['\"])([^'\"]*)\2")
+
+
+def _read_xml(path: Path) -> bytes:
+    """The file's bytes, with an XML declaration of a version other than 1.x read as 1.0:
+    urdfdom (TinyXML) ignores the version, and 26 of pybullet_data's URDFs say "0.0"."""
+    try:
+        raw = Path(path).read_bytes()
+    except OSError as err:
+        raise RobotLoadError(f"{path}: cannot read the file ({err.strerror or err})") from None
+    match = _XML_DECL.match(raw)
+    if match and not match.group(3).startswith(b"1."):
+        raw = raw[: match.start(3)] + b"1.0" + raw[match.end(3):]
+    return raw
+
+
+#: numeric attributes of the URDF that ofsmc reads: element path → attribute → count
+_NUMERIC = {
+    ("inertial", "mass"): {"value": 1},
+    ("inertial", "inertia"): {k: 1 for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")},
+    ("inertial", "origin"): {"xyz": 3, "rpy": 3},
+    ("joint", "origin"): {"xyz": 3, "rpy": 3},
+    ("joint", "axis"): {"xyz": 3},
+    ("joint", "limit"): {"lower": 1, "upper": 1, "effort": 1, "velocity": 1},
+    ("joint", "dynamics"): {"damping": 1, "friction": 1},
+    ("joint", "mimic"): {"multiplier": 1, "offset": 1},
+}
+
+
+def _numbers(owner: str, tag: str, attr: str, text: str, count: int, path) -> np.ndarray:
+    try:
+        values = np.array([float(x) for x in text.split()], dtype=float)
+    except ValueError:
+        values = np.array([])
+    if values.size != count or not np.all(np.isfinite(values)):
+        what = "a finite number" if count == 1 else f"{count} finite numbers"
+        raise RobotModelError(f"{path}: {owner}: <{tag} {attr}=\"{text}\"> must be {what}")
+    return values
+
+
+def _check_values(root, path) -> None:
+    """Refuse the values urdfdom would silently drop or misread, naming the link or joint.
+
+    - every number ofsmc reads (inertia, mass, origins, axis, limits, dynamics) must be finite:
+      urdfdom drops a link's inertia with NaN in it and the model would be another robot;
+    - a joint axis must not be ``0 0 0`` (no direction: M becomes singular);
+    - a moving joint's ``lower`` must be below its ``upper`` (both given and equal: a joint that
+      cannot move; make it fixed);
+    - ``effort`` and ``velocity`` must be ≥ 0. By URDF convention 0 means "not given" (urdfdom's
+      default); ofsmc reads it as *no limit* and logs which joints have none.
+    """
+    for elem in root:
+        kind = elem.tag if isinstance(elem.tag, str) else ""
+        if kind not in ("link", "joint"):
+            continue
+        owner = f"{kind} {elem.get('name')!r}"
+        children = elem.findall("inertial/*") if kind == "link" else list(elem)
+        for child in children:
+            if not isinstance(child.tag, str):
+                continue
+            spec = _NUMERIC.get(("inertial" if kind == "link" else "joint", child.tag))
+            for attr, count in (spec or {}).items():
+                text = child.get(attr)
+                if text is None:
+                    continue
+                values = _numbers(owner, child.tag, attr, text, count, path)
+                if child.tag == "axis" and elem.get("type") in _MOVABLE \
+                        and not np.any(values != 0.0):
+                    raise RobotModelError(f"{path}: {owner}: <axis xyz=\"{text}\"> has no "
+                                          "direction; expected a non-zero vector")
+        if kind != "joint" or elem.get("type") not in _MOVABLE:
+            continue
+        limit = elem.find("limit")
+        if limit is None:
+            continue
+        lo, hi = limit.get("lower"), limit.get("upper")
+        if elem.get("type") != "continuous" and lo is not None and hi is not None:
+            lo_v, hi_v = float(lo), float(hi)
+            if lo_v > hi_v:
+                raise RobotModelError(f"{path}: {owner}: limit lower={lo} > upper={hi}; expected "
+                                      "lower < upper")
+            if lo_v == hi_v:
+                raise RobotModelError(
+                    f"{path}: {owner}: limit lower = upper = {lo}: the joint cannot move; make "
+                    "it a fixed joint, lock it (--lock), or give its range")
+        for attr, unit in (("effort", "N·m or N"), ("velocity", "rad/s or m/s")):
+            text = limit.get(attr)
+            if text is not None and float(text) < 0:
+                raise RobotModelError(f"{path}: {owner}: limit {attr}={text} [{unit}] must be ≥ 0 "
+                                      "(0 means no limit)")
+            if text is not None and float(text) == 0:
+                log.info("%s: %s: %s limit 0 read as 'no limit' (the URDF convention)", path,
+                         owner, attr)
+
+
 def _lock_positions(
     src: RobotSource,
     lock: Iterable[str] | Mapping[str, float] | None,
@@ -148,9 +261,9 @@ def _lock_positions(
     given: dict[str, float] = {}
     if lock is None:
         names = list(src.lock)
-    elif isinstance(lock, Mapping):
-        given = {str(k): float(v) for k, v in lock.items()}
-        names = list(given)
+    elif isinstance(lock, Mapping):  # a value None: the default posture of that joint
+        given = {str(k): float(v) for k, v in lock.items() if v is not None}
+        names = [str(k) for k in lock]
     elif isinstance(lock, str):
         names = [lock]
     else:
@@ -160,6 +273,17 @@ def _lock_positions(
         raise RobotModelError(
             f"cannot lock {', '.join(map(repr, unknown))}: no such movable joint in {src.urdf}; "
             f"expected one of {', '.join(movable)}"
+        )
+    # a mimic joint follows its leader: locking the leader locks it too
+    names += [j for j, rule in movable.items()
+              if rule is not None and rule[0] in names and j not in names]
+    free_mimic = [(j, rule[0]) for j, rule in movable.items()
+                  if rule is not None and j not in names]
+    if free_mimic:
+        j, leader = free_mimic[0]
+        raise RobotModelError(
+            f"{src.urdf}: joint {j!r} mimics {leader!r}; ofsmc controls independent joints "
+            f"only, so lock both (lock=[{leader!r}, {j!r}], CLI --lock {leader},{j})"
         )
     posture = _srdf_posture(src)
     out = {}

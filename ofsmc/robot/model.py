@@ -82,6 +82,71 @@ def check_physical(model: pin.Model, *, what: str = "model") -> None:
             )
 
 
+def repair_inertias(model: pin.Model, *, what: str = "model") -> list[dict]:
+    r"""Move every body whose rotational inertia is not physical to the nearest one that is.
+
+    Rule: the inertia about the centre of mass :math:`I_c = R\,\mathrm{diag}(\lambda)R^T`
+    keeps its axes R, its mass and its centre of mass; the principal moments λ are replaced by
+    their Euclidean projection onto :math:`\{\lambda_1 + \lambda_2 \ge \lambda_3,\
+    \lambda \ge 0\}` (sorted λ). For a triangle deficit :math:`d = \lambda_3 - \lambda_1 -
+    \lambda_2 > 0` that is :math:`\lambda_{1,2} \mathrel{+}= d/3`, :math:`\lambda_3
+    \mathrel{-}= d/3`: the smallest change of :math:`I_c` in the Frobenius norm. Bodies with
+    mass ≤ 0 are not repaired (they are refused by :func:`check_physical`).
+
+    Returns:
+        one entry per changed body: joint, moments before and after [kg·m²], and the relative
+        change ``‖ΔI_c‖ / ‖I_c‖``. Each is also logged as a warning.
+    """
+    changes = []
+    for j in range(1, model.njoints):
+        inertia = model.inertias[j]
+        if not inertia.mass > 0:
+            continue
+        lam, R = np.linalg.eigh(inertia.inertia)
+        tol = 1e-9 * max(1.0, float(np.max(np.abs(lam))))
+        if lam[0] >= -tol and lam[0] + lam[1] >= lam[2] - tol:
+            continue
+        new = _project_moments(lam)
+        fixed = (R * new) @ R.T
+        model.inertias[j] = pin.Inertia(inertia.mass, inertia.lever, 0.5 * (fixed + fixed.T))
+        rel = float(np.linalg.norm(fixed - inertia.inertia) / np.linalg.norm(inertia.inertia))
+        changes.append({"joint": model.names[j], "moments_before": lam.tolist(),
+                        "moments_after": new.tolist(), "relative_change": rel})
+        log.warning("%s: repaired the inertia of the body moved by joint %r: principal moments "
+                    "%s → %s kg·m² (%.2f %% change)", what, model.names[j],
+                    np.array2string(lam, precision=6), np.array2string(new, precision=6),
+                    100 * rel)
+    return changes
+
+
+def _project_moments(lam: FloatArray) -> FloatArray:
+    """Euclidean projection of sorted moments onto ``λ1 + λ2 ≥ λ3, λ ≥ 0`` (a small convex
+    QP, solved by alternating projections onto the two convex sets, which converge to their
+    intersection's nearest point through Dykstra's corrections)."""
+    x = np.asarray(lam, dtype=float).copy()
+    n = np.array([1.0, 1.0, -1.0]) / np.sqrt(3.0)
+    p = np.zeros(3)
+    q = np.zeros(3)
+    for _ in range(200):
+        y = x + p
+        d = float(n @ y)
+        x_half = y - min(d, 0.0) * n  # onto the half-space n·λ ≥ 0
+        p = y - x_half
+        z = x_half + q
+        x_new = np.maximum(z, 0.0)  # onto λ ≥ 0
+        q = z - x_new
+        if np.allclose(x_new, x, rtol=0, atol=1e-15):
+            x = x_new
+            break
+        x = x_new
+    # land inside the cone (not on its boundary within rounding)
+    x = np.maximum(x, 0.0)
+    s = np.sort(x)
+    if s[0] + s[1] < s[2]:
+        x[np.argmax(x)] = s[0] + s[1]
+    return x
+
+
 class Robot:
     """A fixed-base arm: dynamics, regressor, limits and a parameterization.
 
@@ -118,6 +183,8 @@ class Robot:
         self.nv = int(model.nv)
         self.nq = int(model.nq)
         self.joint_names: tuple[str, ...] = tuple(model.names[j] for j in range(1, model.njoints))
+        #: bodies whose inertia ``load_robot(..., inertia="repair")`` changed
+        self.inertia_repairs: list[dict] = []
         self._visual_factory = visual_factory
         self._visual: Any = None
         self._collision: Any = None

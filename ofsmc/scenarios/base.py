@@ -9,6 +9,9 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import math
+import types
+import typing
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -75,6 +78,12 @@ class Scenario:
         payload: extra mass [kg] on the last body of the plant only (unknown to the model).
         auto: ``True`` scales gains, adaptation and reference to the robot (the per-robot
             defaults); the paper's scenarios pin everything instead.
+        lock: joints to lock, each ``"name"`` (at the SRDF posture or 0) or ``"name=value"``
+            [rad or m]; ``None`` takes the robot's default (Panda's fingers), ``()`` none.
+        friction, armature: add the joints' friction / armature columns to θ (the plant then
+            applies its joint friction, see :class:`~ofsmc.sim.Plant`).
+        repair_inertia: load bodies with non-physical inertia by moving each to the nearest
+            physical one (reported), instead of refusing the URDF.
     """
 
     name: str = "custom"
@@ -88,9 +97,73 @@ class Scenario:
     theta_hat_factor: float | None = None
     payload: float = 0.0
     auto: bool = False
+    lock: tuple[str, ...] | None = None
+    friction: bool = False
+    armature: bool = False
+    repair_inertia: bool = False
+
+    def __post_init__(self) -> None:
+        from ofsmc.robot.params import PARAMETERIZATIONS
+
+        for name in ("name", "robot", "params"):
+            if not isinstance(getattr(self, name), str) or not getattr(self, name):
+                raise ConfigError(f"{name}={getattr(self, name)!r} must be a non-empty text")
+        if self.params not in PARAMETERIZATIONS:
+            raise ConfigError(f"params={self.params!r} is unknown; expected one of "
+                              f"{', '.join(PARAMETERIZATIONS)}")
+        for name in ("auto", "friction", "armature", "repair_inertia"):
+            if not isinstance(getattr(self, name), bool):
+                raise ConfigError(f"{name}={getattr(self, name)!r} must be true or false")
+        if not (isinstance(self.payload, int | float) and math.isfinite(self.payload)
+                and self.payload >= 0):
+            raise ConfigError(f"payload={self.payload!r} must be a mass ≥ 0 [kg]")
+        f = self.theta_hat_factor
+        if f is not None and not (isinstance(f, int | float) and math.isfinite(f) and f > 0):
+            raise ConfigError(f"theta_hat_factor={f!r} must be > 0 (θ̂(0) = factor · θ)")
+        if self.lock is not None:
+            if isinstance(self.lock, str):
+                object.__setattr__(self, "lock", tuple(
+                    x.strip() for x in self.lock.split(",") if x.strip()))
+            lock_map(self.lock)  # checks the syntax
+
+    def lock_argument(self) -> list[str] | dict[str, float] | None:
+        """The ``lock`` argument of :func:`~ofsmc.load_robot` this scenario describes."""
+        return None if self.lock is None else lock_map(self.lock)
 
     def to_dict(self) -> dict[str, Any]:
         return _plain(dataclasses.asdict(self))
+
+
+def lock_map(items) -> list[str] | dict[str, float]:
+    """``("j1", "j2=0.3")`` → the ``lock`` argument of :func:`~ofsmc.load_robot` (a list of names
+    when no position is given, else a mapping with 0 for the names without one... the SRDF
+    posture is used for bare names only when no item gives a value).
+
+    Raises:
+        ConfigError: an item is not ``name`` or ``name=number``.
+    """
+    names, values = [], {}
+    for item in items:
+        if not isinstance(item, str):
+            raise ConfigError(f"lock item {item!r}: expected 'joint' or 'joint=position'")
+        name, sep, value = item.partition("=")
+        name = name.strip()
+        if not name:
+            raise ConfigError(f"lock item {item!r}: expected 'joint' or 'joint=position'")
+        if sep:
+            try:
+                x = float(value)
+            except ValueError:
+                raise ConfigError(f"lock item {item!r}: position {value!r} is not a number "
+                                  "[rad or m]") from None
+            if not math.isfinite(x):
+                raise ConfigError(f"lock item {item!r}: position must be finite")
+            values[name] = x
+        else:
+            names.append(name)
+    if not values:
+        return names
+    return {**dict.fromkeys(names, None), **values}  # type: ignore[dict-item]
 
 
 def _plain(x: Any) -> Any:
@@ -108,8 +181,13 @@ def _plain(x: Any) -> Any:
 def override(obj: Any, path: str, value: Any) -> Any:
     """A copy of the (nested, frozen) dataclass ``obj`` with the field at dotted ``path`` set.
 
+    A ``str`` value is parsed against the field's declared type (:func:`parse_field`), so
+    ``sim.duration=abc`` or ``auto=maybe`` are refused with the field, the value and what was
+    expected; the new object is validated by its own ``__post_init__``.
+
     Raises:
-        ConfigError: the path names no field (the message lists the fields there).
+        ConfigError: the path names no field (the message lists the fields there), the value
+            does not parse as the field's type, or it breaks the field's rule.
     """
     head, _, rest = path.partition(".")
     if not dataclasses.is_dataclass(obj):
@@ -120,26 +198,98 @@ def override(obj: Any, path: str, value: Any) -> Any:
                           f"{', '.join(names)}")
     if rest:
         return dataclasses.replace(obj, **{head: override(getattr(obj, head), rest, value)})
-    return dataclasses.replace(obj, **{head: value})
+    hint = typing.get_type_hints(type(obj))[head]
+    if isinstance(value, str):
+        value = parse_field(head, value, hint)
+    try:
+        return dataclasses.replace(obj, **{head: value})
+    except ConfigError as err:
+        raise ConfigError(f"{head}={value!r}: {err}") from None
+    except (TypeError, ValueError) as err:
+        raise ConfigError(f"{head}={value!r} is not accepted: {err}") from None
+
+
+def _type_name(hint: Any) -> str:
+    if hint is type(None):
+        return "none"
+    if hint is bool:
+        return "true or false"
+    if hint is int:
+        return "a whole number"
+    if hint is float:
+        return "a number"
+    if hint is str:
+        return "text"
+    origin = typing.get_origin(hint)
+    if origin is tuple:
+        return "comma-separated numbers"
+    if origin in (typing.Union, types.UnionType):
+        return " or ".join(_type_name(a) for a in typing.get_args(hint))
+    return getattr(hint, "__name__", str(hint))
+
+
+def _parse_as(text: str, hint: Any) -> Any:
+    """Parse ``text`` as ``hint``; raise ``ValueError`` if it is not one."""
+    low = text.strip().lower()
+    if hint is type(None):
+        if low in ("none", "null"):
+            return None
+        raise ValueError
+    if hint is bool:
+        if low in ("true", "yes", "on", "1"):
+            return True
+        if low in ("false", "no", "off", "0"):
+            return False
+        raise ValueError
+    if hint is int:
+        return int(low)
+    if hint is float:
+        return float(low)
+    if hint is str:
+        return text
+    origin = typing.get_origin(hint)
+    if origin is tuple:
+        args = typing.get_args(hint)
+        item = args[0] if args else float
+        parts = [p for p in low.split(",") if p.strip()]
+        if not parts:
+            raise ValueError
+        return tuple(_parse_as(p, item) for p in parts)
+    if origin in (typing.Union, types.UnionType):
+        # none first, then scalars before lists, text last
+        args = sorted(typing.get_args(hint), key=lambda a: (
+            0 if a is type(None) else 1 if a in (bool, int, float) else
+            2 if typing.get_origin(a) is tuple else 3))
+        for arg in args:
+            try:
+                return _parse_as(text, arg)
+            except ValueError:
+                continue
+        raise ValueError
+    raise ValueError
+
+
+def parse_field(name: str, text: str, hint: Any) -> Any:
+    """Parse the ``--set`` text of field ``name`` against its type ``hint``.
+
+    Raises:
+        ConfigError: naming the field, the value and what was expected.
+    """
+    if dataclasses.is_dataclass(hint):
+        fields = ", ".join(f.name for f in dataclasses.fields(hint) if not f.name.startswith("_"))
+        extra = " (or use --noise paper|none|SIGMA_Q,SIGMA_TAU)" if name == "noise" else ""
+        raise ConfigError(f"{name}={text!r}: {name} is a group of fields ({fields}); set one "
+                          f"of them, e.g. {name}.{fields.split(', ')[0]}=...{extra}")
+    try:
+        return _parse_as(text, hint)
+    except ValueError:
+        raise ConfigError(f"{name}={text!r}: expected {_type_name(hint)}") from None
 
 
 def parse_value(text: str) -> Any:
-    """``--set`` values: JSON-ish numbers, lists (``1,2``), booleans, ``none``, ``inf``, text."""
-    low = text.strip().lower()
-    if low in ("none", "null"):
-        return None
-    if low in ("true", "false"):
-        return low == "true"
-    parts = [p.strip() for p in text.split(",")]
-    try:
-        nums = [float(p) for p in parts]
-    except ValueError:
-        return text
-    if len(nums) > 1:
-        return tuple(nums)
-    x = nums[0]
-    return int(x) if x.is_integer() and "." not in text and "e" not in low and "inf" not in low \
-        else x
+    """A ``--set`` value without a known field type: numbers, lists (``1,2``), booleans,
+    ``none``, ``inf``, text."""
+    return _parse_as(text, int | float | bool | tuple[float, ...] | None | str)
 
 
 def build(scn: Scenario):
@@ -147,7 +297,9 @@ def build(scn: Scenario):
     from ofsmc.robot import load_robot
     from ofsmc.scenarios.defaults import auto_spec
 
-    model = load_robot(scn.robot, params=scn.params)
+    model = load_robot(scn.robot, params=scn.params, lock=scn.lock_argument(),
+                       friction=scn.friction, armature=scn.armature,
+                       inertia="repair" if scn.repair_inertia else "check")
     theta_true = model.theta if scn.theta_true is None else np.asarray(scn.theta_true, float)
     plant = model.with_theta(theta_true) if scn.theta_true is not None else model
     if scn.payload:

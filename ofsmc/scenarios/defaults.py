@@ -60,9 +60,9 @@ def auto_spec(robot, spec: ControllerSpec, ref_spec) -> tuple[ControllerSpec, np
     gain = np.diag((OMEGA_S + SWITCH / phi) * m_eff)
     loop = max(float(scipy.linalg.eigh(gain, robot.mass_matrix(offset + s * amp),
                                        eigvals_only=True)[-1]) for s in (-1.0, -0.5, 0, 0.5, 1.0))
-    scale = min(1.0, MAX_LOOP / loop)
-    gains = SMCGains(lam=5.0, k_feedback=tuple(scale * OMEGA_S * m_eff),
-                     k_switch=tuple(scale * SWITCH * m_eff), phi=phi)
+    loop_scale = min(1.0, MAX_LOOP / loop)
+    gains = SMCGains(lam=5.0, k_feedback=tuple(loop_scale * OMEGA_S * m_eff),
+                     k_switch=tuple(loop_scale * SWITCH * m_eff), phi=phi)
     par = robot.parameterization
     theta = np.asarray(robot.theta[: par.inertial_size], dtype=float)
     if par.kind == "masses":
@@ -80,6 +80,6 @@ def auto_spec(robot, spec: ControllerSpec, ref_spec) -> tuple[ControllerSpec, np
         lower=tuple(np.concatenate([lower, np.zeros(extra.size)])),
         upper=tuple(np.concatenate([upper, top])),
         delta=tuple(np.concatenate([delta, 0.05 * top])))
-    smo_k = tuple(scale * OMEGA_S * m_eff)
+    smo_k = tuple(loop_scale * OMEGA_S * m_eff)
     out = dataclasses.replace(spec, gains=gains, adaptation=adaptation, smo_k_feedback=smo_k)
     return out, amp, offset
