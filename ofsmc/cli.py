@@ -16,6 +16,28 @@ from ofsmc.errors import ConfigError, OfsmcError
 __all__ = ["get_argument_parser", "main"]
 
 
+def _add_model_options(p: argparse.ArgumentParser) -> None:
+    """The load_robot options a user can set for run and bench."""
+    p.add_argument("--lock", metavar="J1,J2=POS",
+                   help="joints to lock, comma-separated: NAME (SRDF posture or 0) or NAME=POS "
+                   "[rad or m]; 'none' locks nothing (default: the robot's, e.g. Panda's "
+                   "fingers)")
+    p.add_argument("--friction", action="store_true",
+                   help="add each joint's viscous and Coulomb friction to θ (plant applies it)")
+    p.add_argument("--armature", action="store_true", help="add each joint's armature to θ")
+    p.add_argument("--repair-inertia", action="store_true",
+                   help="move non-physical body inertias to the nearest physical ones (each "
+                   "change is reported) instead of refusing the URDF")
+
+
+def _lock_option(text: str | None) -> tuple[str, ...] | None:
+    if text is None:
+        return None
+    if text.strip().lower() == "none":
+        return ()
+    return tuple(x.strip() for x in text.split(",") if x.strip())
+
+
 def get_argument_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="ofsmc",
@@ -54,6 +76,7 @@ def get_argument_parser() -> argparse.ArgumentParser:
     p.add_argument("--plot", nargs="?", const="", default=None, metavar="PNG",
                    help="also write a PNG of tracking, error and torque (default: beside --out)")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    _add_model_options(p)
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("paper", help="reproduce the paper: Figs 1–11, claims.json, claims.md")
@@ -97,6 +120,7 @@ def get_argument_parser() -> argparse.ArgumentParser:
                    help="row cache folder (default .ofsmc-cache/bench); 'none' disables")
     p.add_argument("--csv", help="also write the table as CSV")
     p.add_argument("--json", action="store_true", help="print a JSON list of rows on stdout")
+    _add_model_options(p)
     p.set_defaults(func=cmd_bench)
     return parser
 
@@ -138,9 +162,15 @@ def _scenario_from_args(args: argparse.Namespace):
     """The scenario the ``run`` options describe (a named one, or the robot's default)."""
     from dataclasses import replace
 
+    from ofsmc.control.factory import STATE_FEEDBACK
     from ofsmc.scenarios import PAPER_NOISE, default_scenario, get_scenario, override
     from ofsmc.sim import NoiseConfig
 
+    name = args.controller or (get_scenario(args.scenario).controller.name if args.scenario
+                               else "aofbsmc")
+    if args.velocity and name not in STATE_FEEDBACK:
+        raise ConfigError(f"--velocity {args.velocity}: {name} estimates its own velocity; "
+                          f"--velocity applies to {', '.join(STATE_FEEDBACK)}")
     if args.scenario:
         scn = get_scenario(args.scenario)
         if args.robot or args.controller or args.velocity or args.params:
@@ -179,6 +209,11 @@ def _scenario_from_args(args: argparse.Namespace):
     if args.delay is not None:
         noise = replace(noise, delay=args.delay)
     scn = replace(scn, sim=replace(sim, noise=noise))
+    model = {"lock": _lock_option(args.lock), "friction": args.friction or None,
+             "armature": args.armature or None, "repair_inertia": args.repair_inertia or None}
+    model = {k: v for k, v in model.items() if v is not None}
+    if model:
+        scn = replace(scn, **model)
     for item in args.set:
         key, sep, value = item.partition("=")
         if not sep:
@@ -186,7 +221,7 @@ def _scenario_from_args(args: argparse.Namespace):
         try:
             scn = override(scn, key.strip(), value.strip())
         except ConfigError as err:
-            raise ConfigError(f"--set {key.strip()}: {err}") from None
+            raise ConfigError(f"--set {item.strip()}: {err}") from None
     return scn
 
 
@@ -219,17 +254,28 @@ def cmd_run(args: argparse.Namespace) -> int:
         for name, text in list_scenarios().items():
             print(f"{name:18s} {text}")
         return 0
+    from ofsmc._files import check_writable
+    from ofsmc._signals import deferred_interrupts
+
     scn = _scenario_from_args(args)
+    out = Path(args.out) if args.out else Path("out") / f"{scn.name}.npz"
+    if out.suffix != ".npz" and not out.is_dir():
+        out = out.with_name(out.name + ".npz")
+    check_writable(out, what="--out")
+    plot_target = None
+    if args.plot is not None:
+        plot_target = Path(args.plot) if args.plot else out.with_suffix(".png")
+        check_writable(plot_target, what="--plot")
     progress = None if args.json else ProgressBar(scn.name, scn.sim.duration)
     result = run_scenario(scn, progress=progress)
-    out = Path(args.out) if args.out else Path("out") / f"{scn.name}.npz"
-    path = result.save(out)
-    metrics = result.metrics()
-    plot_path = None
-    if args.plot is not None:
-        from ofsmc.viz import plot_run
+    with deferred_interrupts("saving the result"):
+        path = result.save(out)
+        metrics = result.metrics()
+        plot_path = None
+        if plot_target is not None:
+            from ofsmc.viz import plot_run
 
-        plot_path = plot_run(result, args.plot or path.with_suffix(".png"))
+            plot_path = plot_run(result, plot_target)
     if args.json:
         payload = dict(metrics)
         payload.update({"scenario": scn.name, "robot": scn.robot,
@@ -242,6 +288,12 @@ def cmd_run(args: argparse.Namespace) -> int:
     else:
         _print_metrics(scn, result, metrics)
         print(f"result: {path}" + (f"   plot: {plot_path}" if plot_path else ""))
+    if result.status == "interrupted":
+        from ofsmc._signals import exit_code
+
+        print(f"ofsmc: interrupted at t = {result.t_end:.3f} s; the partial run is saved in "
+              f"{path} (status interrupted)", file=sys.stderr)
+        return exit_code()
     return 0 if result.status == "ok" else 1
 
 
@@ -259,8 +311,21 @@ def cmd_paper(args: argparse.Namespace) -> int:
         print(f"[{len(done):2d}/{len(CLAIM_RUNS)}] {name:18s} {res.status:9s} "
               f"t_end {res.t_end:6.2f} s  ({seconds:4.1f} s)", flush=True)
 
-    out = write_paper(args.out, duration=args.duration, save_results=not args.no_results,
-                      report=report)
+    from pathlib import Path
+
+    from ofsmc._files import check_writable
+
+    check_writable(Path(args.out) / "claims.json", what="--out")
+    try:
+        out = write_paper(args.out, duration=args.duration, save_results=not args.no_results,
+                          report=report)
+    except KeyboardInterrupt:
+        from ofsmc._signals import exit_code
+
+        kept = "" if args.no_results else f"; the runs so far are in {args.out}/runs/"
+        print(f"ofsmc: paper interrupted after {len(done)} of {len(CLAIM_RUNS)} runs: no "
+              f"figures or claims written (they need every run whole){kept}", file=sys.stderr)
+        return exit_code()
     print(f"\nclaims ({args.out}/claims.json, claims.md):")
     for c in out["claims"]:
         print(f"  {c.id:3s} {'holds' if c.holds else 'DOES NOT HOLD':14s} {c.claim}")
@@ -333,7 +398,17 @@ def cmd_bench(args: argparse.Namespace) -> int:
     rows = make_rows(robots, controllers, seeds=args.seeds,
                      noise=_floats("noise", args.noise, _nonneg),
                      mismatch=_floats("mismatch", args.mismatch, _positive),
-                     payload=_floats("payload", args.payload, _nonneg), duration=args.duration)
+                     payload=_floats("payload", args.payload, _nonneg), duration=args.duration,
+                     lock=_lock_option(args.lock), friction=args.friction,
+                     armature=args.armature, repair_inertia=args.repair_inertia)
+    if args.scheduler:
+        from ofsmc.bench.executors import check_address
+
+        check_address(args.scheduler)
+    if args.csv:
+        from ofsmc._files import check_writable
+
+        check_writable(args.csv, what="--csv")
     cache = RowCache(None if args.cache.lower() == "none" else args.cache)
     bar = ProgressBar("bench", 1.0, force=False)
 
@@ -345,8 +420,23 @@ def cmd_bench(args: argparse.Namespace) -> int:
             sys.stderr.flush()
 
     t0 = time.perf_counter()
-    table = run_rows(rows, executor=args.executor, workers=args.workers,
-                     scheduler=args.scheduler, cache=cache, progress=progress)
+    finished = [0]
+
+    def counting(done: int, total: int, row: dict) -> None:
+        finished[0] = done
+        progress(done, total, row)
+
+    try:
+        table = run_rows(rows, executor=args.executor, workers=args.workers,
+                         scheduler=args.scheduler, cache=cache, progress=counting)
+    except KeyboardInterrupt:
+        from ofsmc._signals import exit_code
+
+        kept = ("cached; the same command resumes from there" if cache.folder is not None
+                else "not cached (--cache none)")
+        print(f"\nofsmc: bench interrupted after {finished[0]} of {len(rows)} rows; finished "
+              f"rows are {kept}; the interrupted ones are not results", file=sys.stderr)
+        return exit_code()
     wall = time.perf_counter() - t0
     if args.csv:
         from pathlib import Path
@@ -410,11 +500,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         handler.setFormatter(logging.Formatter("ofsmc: %(message)s"))
         root.addHandler(handler)
         root.setLevel(logging.WARNING)
+    from ofsmc._signals import exit_code, terminate_as_interrupt
+
     try:
-        return int(args.func(args))
+        with terminate_as_interrupt():
+            return int(args.func(args))
     except OfsmcError as err:
         print(f"ofsmc: error: {err}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("ofsmc: interrupted", file=sys.stderr)
+        return exit_code()
 
 
 if __name__ == "__main__":

@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import logging
 import os
+import re
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -36,14 +37,21 @@ class RowCache:
         return None if self.folder is None else self.folder / f"{row.key()}.json"
 
     def get(self, row: BenchRow) -> dict[str, Any] | None:
+        """The cached table row, or ``None`` (a file that is not a finished row of this very
+        ``row`` is ignored with a warning, and the row runs again)."""
         path = self._path(row)
         if path is None or not path.is_file():
             return None
         try:
-            return json.loads(path.read_text())
-        except (OSError, json.JSONDecodeError):
-            log.warning("ignoring an unreadable cache file %s", path)
+            value = json.loads(path.read_text())
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+            log.warning("ignoring an unreadable cache file %s (%s); the row runs again", path, err)
             return None
+        problem = _row_problem(row, value)
+        if problem:
+            log.warning("ignoring the cache file %s: %s; the row runs again", path, problem)
+            return None
+        return value
 
     def put(self, row: BenchRow, value: dict[str, Any]) -> None:
         path = self._path(row)
@@ -52,8 +60,34 @@ class RowCache:
         atomic_write(path, json.dumps(value))
 
 
+#: what every cached row must hold
+_ROW_KEYS = ("robot", "controller", "seed", "status", "diverged", "t_end", "rms_error",
+             "rms_error_joints")
+
+
+def _row_problem(row: BenchRow, value: Any) -> str:
+    """Why ``value`` is not a finished result of ``row`` ('' if it is one)."""
+    if not isinstance(value, dict):
+        return f"expected a JSON object of a finished row, found {type(value).__name__}"
+    missing = [k for k in _ROW_KEYS if k not in value]
+    if missing:
+        return f"it lacks {', '.join(missing)}"
+    if value["status"] not in ("ok", "diverged"):
+        return f"status {value['status']!r} is not a finished run"
+    for k in ("robot", "controller", "seed"):
+        if value[k] != getattr(row, k):
+            return f"it holds {k}={value[k]!r}, not {getattr(row, k)!r}"
+    return ""
+
+
 def _worker_init() -> None:
-    """Small matrices: one OpenBLAS thread per worker (2 cores, many processes)."""
+    """A worker process: one OpenBLAS thread (2 cores, many processes); Ctrl-C is the parent's
+    to handle (it stops the pool); and the worker dies with its parent, even after SIGKILL."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)  # the pool's terminate() must end the worker
+    _die_with_parent()
     os.environ["OPENBLAS_NUM_THREADS"] = "1"
     try:
         from threadpoolctl import threadpool_limits
@@ -61,6 +95,32 @@ def _worker_init() -> None:
         threadpool_limits(1)
     except ImportError:  # pragma: no cover - threadpoolctl is a dependency
         pass
+
+
+def _die_with_parent() -> None:
+    """Linux: ask the kernel to SIGKILL this process when its parent dies
+    (``prctl(PR_SET_PDEATHSIG)``); everywhere: a watchdog thread that exits when the parent
+    process is gone (re-parented), checked every 0.5 s."""
+    import threading
+    import time
+
+    parent = os.getppid()
+    try:
+        import ctypes
+        import signal
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG = 1
+    except (OSError, AttributeError):  # pragma: no cover - not Linux
+        pass
+
+    def watch() -> None:
+        while True:
+            time.sleep(0.5)
+            if os.getppid() != parent:
+                os._exit(1)
+
+    threading.Thread(target=watch, daemon=True, name="ofsmc-parent-watch").start()
 
 
 def run_rows(rows: Sequence[BenchRow], *, executor: str = "local", workers: int = 1,
@@ -95,6 +155,8 @@ def run_rows(rows: Sequence[BenchRow], *, executor: str = "local", workers: int 
 
     def finish(i: int, value: dict[str, Any]) -> None:
         nonlocal done
+        if value.get("status") == "interrupted":  # never a result: stop the sweep
+            raise KeyboardInterrupt(f"row {i} was interrupted")
         cache.put(rows[i], value)
         results[i] = value
         done += 1
@@ -105,27 +167,37 @@ def run_rows(rows: Sequence[BenchRow], *, executor: str = "local", workers: int 
         if executor == "dask":
             _run_dask(rows, todo, workers, scheduler, finish, connect_timeout)
         elif workers == 1:
-            _worker_init()
-            for i in todo:
-                finish(i, run_row(rows[i]))
+            from threadpoolctl import threadpool_limits
+
+            with threadpool_limits(1):
+                for i in todo:
+                    finish(i, run_row(rows[i]))
         else:
             _run_processes(rows, todo, workers, finish)
     return [results[i] for i in range(len(rows))]
 
 
 def _run_processes(rows, todo, workers, finish) -> None:
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    """A pool of ``workers`` processes; on Ctrl-C (or any error) the workers are terminated at
+    once: the rows they were running are not results and are not cached."""
+    import multiprocessing
 
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-    with ProcessPoolExecutor(max_workers=workers, initializer=_worker_init) as pool:
-        futures = {pool.submit(run_row, rows[i]): i for i in todo}
-        try:
-            for fut in as_completed(futures):
-                finish(futures[fut], fut.result())
-        except BaseException:
-            for fut in futures:
-                fut.cancel()
-            raise
+    pool = multiprocessing.get_context("fork").Pool(workers, initializer=_worker_init)
+    try:
+        for i, value in pool.imap_unordered(_indexed_row, [(i, rows[i]) for i in todo]):
+            finish(i, value)
+        pool.close()
+    except BaseException:
+        pool.terminate()
+        raise
+    finally:
+        pool.join()
+
+
+def _indexed_row(item: tuple[int, BenchRow]) -> tuple[int, dict[str, Any]]:
+    i, row = item
+    return i, run_row(row)
 
 
 def _run_dask(rows, todo, workers, scheduler, finish, connect_timeout) -> None:
@@ -138,7 +210,7 @@ def _run_dask(rows, todo, workers, scheduler, finish, connect_timeout) -> None:
     cluster = None
     try:
         if scheduler:
-            client = Client(scheduler, timeout=f"{connect_timeout}s")
+            client = _connect(Client, check_address(scheduler), connect_timeout)
         else:
             cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                    dashboard_address=None, silence_logs=logging.WARNING)
@@ -155,3 +227,44 @@ def _run_dask(rows, todo, workers, scheduler, finish, connect_timeout) -> None:
         client.close()
         if cluster is not None:
             cluster.close()
+
+
+_ADDRESS = re.compile(r"^(?:(tcp|tls|ws|wss|ucx)://)?(\[[0-9a-fA-F:]+\]|[A-Za-z0-9_.-]+):(\d+)$")
+
+
+def check_address(address: str) -> str:
+    """A Dask scheduler address, ``[tcp://]HOST:PORT``.
+
+    Raises:
+        ConfigError: saying what an address looks like.
+    """
+    match = _ADDRESS.match(str(address).strip())
+    if not match or not 0 < int(match.group(3)) < 65536:
+        raise ConfigError(f"--scheduler {address!r} is not a scheduler address; expected "
+                          "[tcp://]HOST:PORT, e.g. tcp://127.0.0.1:8786")
+    return str(address).strip()
+
+
+def _connect(client_cls, address: str, timeout: float):
+    """Connect to the scheduler, the whole handshake bounded by ``timeout`` [s]: a port that
+    accepts TCP but never answers would otherwise hang without limit."""
+    import threading
+
+    box: dict[str, Any] = {}
+
+    def connect() -> None:
+        try:
+            box["client"] = client_cls(address, timeout=f"{timeout}s")
+        except BaseException as err:
+            box["error"] = err
+
+    thread = threading.Thread(target=connect, daemon=True, name="ofsmc-dask-connect")
+    thread.start()
+    thread.join(timeout + 2.0)
+    if thread.is_alive():
+        raise OfsmcError(f"the Dask scheduler at {address} did not answer within {timeout:g} s "
+                         "(is it a Dask scheduler?)")
+    if "error" in box:
+        err = box["error"]
+        raise OfsmcError(f"cannot reach the Dask scheduler {address!r}: {err}") from err
+    return box["client"]

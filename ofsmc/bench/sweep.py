@@ -34,6 +34,8 @@ __all__ = [
     "format_table",
     "make_rows",
     "parse_controller",
+    "robot_fingerprint",
+    "robot_label",
     "run_row",
 ]
 
@@ -73,9 +75,15 @@ class BenchRow:
     payload: float = 0.0
     duration: float = 8.0
     dt: float = 1e-3
+    lock: tuple[str, ...] | None = None
+    friction: bool = False
+    armature: bool = False
+    repair_inertia: bool = False
 
     def __post_init__(self) -> None:
         parse_controller(self.controller)
+        if self.lock is not None:
+            object.__setattr__(self, "lock", tuple(self.lock))
         checks = ((self.duration > 0, "duration", "> 0"), (self.dt > 0, "dt", "> 0"),
                   (self.noise >= 0, "noise", "≥ 0"), (self.mismatch > 0, "mismatch", "> 0"),
                   (self.payload >= 0, "payload", "≥ 0"), (self.seed >= 0, "seed", "≥ 0"))
@@ -85,16 +93,81 @@ class BenchRow:
                 raise ConfigError(f"{name}={value} must be {rule}")
 
     def key(self) -> str:
-        """A stable hash of the row and the ofsmc version (the cache file name)."""
-        from ofsmc import __version__
+        """The cache file name: a hash of what the row's numbers depend on — the row, the
+        scenario it runs, the robot's files (URDF and SRDF bytes, each mesh's path, size and
+        modification time) and the versions of ofsmc, pin and numpy. Editing a URDF behind a
+        path robot, or upgrading, gives a new key."""
+        import importlib.metadata as md
 
-        text = json.dumps({"row": dataclasses.asdict(self), "version": __version__},
-                          sort_keys=True)
-        return hashlib.sha256(text.encode()).hexdigest()[:20]
+        versions = {}
+        for pkg in ("ofsmc", "pin", "numpy"):
+            try:
+                versions[pkg] = md.version(pkg)
+            except md.PackageNotFoundError:
+                versions[pkg] = "unknown"
+        text = json.dumps({"row": dataclasses.asdict(self), "versions": versions,
+                           "scenario": _scenario(self, limits=False).to_dict(),
+                           "files": robot_fingerprint(self.robot)}, sort_keys=True, default=str)
+        return hashlib.sha256(text.encode()).hexdigest()[:24]
+
+    @property
+    def label(self) -> str:
+        """The robot as the table shows it: its name, or a URDF path's file name."""
+        return robot_label(self.robot)
+
+
+def robot_label(robot: str) -> str:
+    """``/a/b/arm.urdf`` → ``arm.urdf``; names stay."""
+    from pathlib import Path
+
+    return Path(robot).name if ("/" in robot or robot.endswith((".urdf", ".xml"))) else robot
+
+
+def robot_fingerprint(robot: str) -> dict[str, Any]:
+    """The identity of a robot's files: SHA-256 of the URDF and SRDF, and path, size and
+    modification time of every mesh the URDF names (``filename=``)."""
+    import re
+    from pathlib import Path
+
+    from ofsmc.robot.sources import resolve_source
+
+    src = resolve_source(robot, ())
+    out: dict[str, Any] = {}
+    for label, path in (("urdf", src.urdf), ("srdf", src.srdf)):
+        if path is not None and Path(path).is_file():
+            out[label] = hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    meshes = []
+    text = Path(src.urdf).read_text(errors="replace")
+    for name in sorted(set(re.findall(r'filename\s*=\s*"([^"]+)"', text))):
+        found = _mesh_path(name, Path(src.urdf).parent, src.package_dirs)
+        if found is not None and found.is_file():
+            st = found.stat()
+            meshes.append([name, str(found), st.st_size, st.st_mtime_ns])
+        else:
+            meshes.append([name, None])
+    out["meshes"] = meshes
+    return out
+
+
+def _mesh_path(name: str, base, package_dirs):
+    from pathlib import Path
+
+    if name.startswith("package://"):
+        rel = name[len("package://"):]
+        for d in package_dirs:
+            cand = Path(d) / rel
+            if cand.exists():
+                return cand
+        return None
+    if name.startswith("file://"):
+        return Path(name[len("file://"):])
+    return Path(base) / name
 
 
 def make_rows(robots, controllers, *, seeds: int = 1, noise=(0.0,), mismatch=(1.0,),
-              payload=(0.0,), duration: float = 8.0, dt: float = 1e-3) -> list[BenchRow]:
+              payload=(0.0,), duration: float = 8.0, dt: float = 1e-3,
+              lock: tuple[str, ...] | None = None, friction: bool = False,
+              armature: bool = False, repair_inertia: bool = False) -> list[BenchRow]:
     """The full product, robot-major, after checking every robot name."""
     from ofsmc.robot.sources import known_robots
 
@@ -104,34 +177,40 @@ def make_rows(robots, controllers, *, seeds: int = 1, noise=(0.0,), mismatch=(1.
         if robot not in known_robots() and not str(robot).endswith((".urdf", ".xml")):
             raise ConfigError(f"unknown robot {robot!r}; expected one of "
                               f"{', '.join(known_robots())} or a URDF path")
-    return [BenchRow(r, c, s, float(n), float(m), float(p), duration, dt)
+    return [BenchRow(r, c, s, float(n), float(m), float(p), duration, dt, lock, friction,
+                     armature, repair_inertia)
             for r in robots for c in controllers for n in noise for m in mismatch
             for p in payload for s in range(seeds)]
 
 
-def _scenario(row: BenchRow):
+def _scenario(row: BenchRow, *, limits: bool = True):
     from ofsmc.scenarios import default_scenario
     from ofsmc.sim import NoiseConfig
 
     name, velocity = parse_controller(row.controller)
     scn = default_scenario(row.robot, name, velocity=velocity)
+    scn = dataclasses.replace(scn, lock=row.lock, friction=row.friction, armature=row.armature,
+                              repair_inertia=row.repair_inertia)
     spec = scn.controller
     if row.mismatch != 1.0:
         scn = dataclasses.replace(scn, theta_hat_factor=row.mismatch)
     elif name in ("asmc", "aofbsmc", "smo-asmc") and row.robot == "two_link_planar":
         spec = dataclasses.replace(spec, theta_hat=None)  # same start as every other robot
     noise = NoiseConfig()
-    if row.noise > 0:
+    if row.noise > 0 and limits:
         from ofsmc.robot import load_robot
 
-        limits = load_robot(row.robot).effort_limit
-        scale = np.where(np.isfinite(limits), limits / 300.0, 1.0)
+        effort = load_robot(row.robot, lock=scn.lock_argument(),
+                            inertia="repair" if row.repair_inertia else "check").effort_limit
+        scale = np.where(np.isfinite(effort), effort / 300.0, 1.0)
         noise = NoiseConfig(sigma_q=row.noise * 1e-3,
                             sigma_tau=tuple(row.noise * 0.5 * scale))
+    elif row.noise > 0:  # for the cache key: the level is in the row, the limits in the files
+        noise = NoiseConfig(sigma_q=row.noise * 1e-3)
     sim = dataclasses.replace(scn.sim, duration=row.duration, dt=row.dt, seed=row.seed,
                               noise=noise)
     return dataclasses.replace(scn, controller=spec, sim=sim, payload=row.payload,
-                               name=f"{row.robot}-{row.controller}")
+                               name=f"{row.label}-{row.controller}")
 
 
 def run_row(row: BenchRow) -> dict[str, Any]:
@@ -182,6 +261,8 @@ def format_table(rows: list[dict[str, Any]]) -> str:
         line = []
         for _, key, fmt in TABLE_COLUMNS:
             v = r.get(key)
+            if key == "robot" and isinstance(v, str):
+                v = robot_label(v)
             line.append("—" if v is None else fmt.format(v))
         cells.append(line)
     widths = [max(len(c[i]) for c in cells) for i in range(len(TABLE_COLUMNS))]

@@ -203,8 +203,8 @@ def override(obj: Any, path: str, value: Any) -> Any:
         value = parse_field(head, value, hint)
     try:
         return dataclasses.replace(obj, **{head: value})
-    except ConfigError as err:
-        raise ConfigError(f"{head}={value!r}: {err}") from None
+    except ConfigError:
+        raise
     except (TypeError, ValueError) as err:
         raise ConfigError(f"{head}={value!r} is not accepted: {err}") from None
 

@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from ofsmc._files import atomic_write
+from ofsmc._signals import deferred_interrupts
 from ofsmc.scenarios.base import run_scenario
 from ofsmc.scenarios.claims import CLAIM_RUNS, claims_markdown, evaluate_claims
 from ofsmc.scenarios.paper import PAPER_SCENARIOS
@@ -30,6 +31,8 @@ def run_paper_scenarios(*, duration: float | None = None,
         runs[name] = run_scenario(scn)
         if report is not None:
             report(name, runs[name], time.perf_counter() - t0)
+        if runs[name].status == "interrupted":  # the rest would not be the paper's runs
+            break
     return runs
 
 
@@ -50,6 +53,13 @@ def write_paper(out: str | Path, *, duration: float | None = None, save_results:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     runs = run_paper_scenarios(duration=duration, report=report)
+    stopped = [name for name, res in runs.items() if res.status == "interrupted"]
+    if stopped:  # never draw or judge from a truncated run
+        if save_results:
+            with deferred_interrupts("saving the finished runs"):
+                for name, res in runs.items():
+                    res.save(out / "runs" / f"{name}.npz")
+        raise KeyboardInterrupt(f"{stopped[0]} was interrupted")
     figs = []
     for fig in ("fig1", "fig3", "fig4", "fig5"):
         figs.append(tracking_figure(runs[fig], out / f"{fig}.png",

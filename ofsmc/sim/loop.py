@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
+from ofsmc._signals import deferred_interrupts
 from ofsmc._validation import FloatArray, as_vector, require_positive
 from ofsmc.control.base import Controller
 from ofsmc.errors import ConfigError, MeasurementError, ShapeError
@@ -40,6 +41,8 @@ class SimConfig:
         noise: :class:`NoiseConfig`.
         q0, v0: initial state [rad], [rad/s] (default: the reference at t = 0, at rest).
         max_position: ‖q‖ bound [rad]; max_velocity: ‖q̇‖ bound [rad/s]; beyond → diverged.
+        max_log_bytes: the in-memory log a run may take [bytes] (default 4 GB); a longer run
+            is refused before it starts, with the size it would need.
     """
 
     duration: float = 20.0
@@ -51,9 +54,14 @@ class SimConfig:
     v0: tuple[float, ...] | None = None
     max_position: float = 1e3
     max_velocity: float = 1e4
+    max_log_bytes: float = 4e9
 
     def __post_init__(self) -> None:
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int | np.integer) \
+                or self.seed < 0:
+            raise ConfigError(f"seed={self.seed!r} must be a whole number ≥ 0")
         require_positive("duration", self.duration)
+        require_positive("max_log_bytes", self.max_log_bytes)
         require_positive("dt", self.dt)
         if int(self.substeps) != self.substeps or self.substeps < 1:
             raise ConfigError(f"substeps={self.substeps} must be a whole number ≥ 1")
@@ -158,8 +166,16 @@ def simulate(plant_robot, controller: Controller, config: SimConfig | None = Non
     nv = plant_robot.nv
     if controller.robot.nv != nv:
         raise ShapeError(f"controller has {controller.robot.nv} joints, plant has {nv}")
-    plant = Plant(plant_robot)
     n = cfg.samples
+    need = log_bytes(n, nv, controller.robot.parameterization.size)
+    if need > cfg.max_log_bytes:
+        raise ConfigError(
+            f"duration={cfg.duration:g} s at dt={cfg.dt:g} s is {n:,} samples; their log would "
+            f"take about {need / 1e9:.3g} GB of memory, above max_log_bytes="
+            f"{cfg.max_log_bytes / 1e9:.3g} GB: shorten the run, raise the control period, or "
+            "raise sim.max_log_bytes"
+        )
+    plant = Plant(plant_robot)
     dt, h = cfg.dt, cfg.dt / cfg.substeps
     qd0, _, _ = controller.reference(0.0)
     q = qd0.copy() if cfg.q0 is None else as_vector("q0", cfg.q0, nv).copy()
@@ -224,39 +240,49 @@ def simulate(plant_robot, controller: Controller, config: SimConfig | None = Non
         log.warning(message)
     finally:
         errstate.__exit__(None, None, None)
-    wall = time.perf_counter() - wall0
-    if progress is not None and status != "interrupted":
-        progress(n, n)
+    # a second Ctrl-C (or SIGTERM) must not lose the log: finish it first
+    with deferred_interrupts("finishing the run's log"):
+        wall = time.perf_counter() - wall0
+        if progress is not None and status != "interrupted":
+            progress(n, n)
 
-    signals_out = {"t": t_log[:k_done]}
-    signals_out.update({name: arr[:k_done] for name, arr in logs.items()})
-    signals_out.update({name: arr[:k_done] for name, arr in extra.items()})
-    V = lyapunov(plant_robot, controller, signals_out)
-    if V is not None:
-        signals_out["V"] = V
-    tau_max = [None if not np.isfinite(x) else float(x) for x in controller.limit.tau_max]
-    info = {
-        "robot": plant_robot.name,
-        "robot_source": str(plant_robot.source.urdf),
-        "robot_origin": plant_robot.source.origin,
-        "locked": plant_robot.locked,
-        "joint_names": list(plant_robot.joint_names),
-        "params": plant_robot.parameterization.kind,
-        "theta_true": plant_robot.theta.tolist(),
-        "controller": controller.name,
-        "dt": dt,
-        "duration": cfg.duration,
-        "substeps": cfg.substeps,
-        "seed": cfg.seed,
-        "noise": cfg.noise.as_dict(),
-        "tau_max": tau_max,
-        "wall_time": wall,
-        "real_time_factor": (max(k_done - 1, 0) * dt) / wall if wall > 0 else float("inf"),
-        "versions": _versions(),
-    }
-    info.update(meta or {})
-    t_end = float(k_done * dt)
-    return Result(signals=signals_out, meta=info, status=status, t_end=t_end, message=message)
+        signals_out = {"t": t_log[:k_done]}
+        signals_out.update({name: arr[:k_done] for name, arr in logs.items()})
+        signals_out.update({name: arr[:k_done] for name, arr in extra.items()})
+        V = lyapunov(plant_robot, controller, signals_out)
+        if V is not None:
+            signals_out["V"] = V
+        tau_max = [None if not np.isfinite(x) else float(x) for x in controller.limit.tau_max]
+        info = {
+            "robot": plant_robot.name,
+            "robot_source": str(plant_robot.source.urdf),
+            "robot_origin": plant_robot.source.origin,
+            "locked": plant_robot.locked,
+            "joint_names": list(plant_robot.joint_names),
+            "params": plant_robot.parameterization.kind,
+            "theta_true": plant_robot.theta.tolist(),
+            "controller": controller.name,
+            "dt": dt,
+            "duration": cfg.duration,
+            "substeps": cfg.substeps,
+            "seed": cfg.seed,
+            "noise": cfg.noise.as_dict(),
+            "tau_max": tau_max,
+            "wall_time": wall,
+            "real_time_factor": (max(k_done - 1, 0) * dt) / wall if wall > 0 else float("inf"),
+            "versions": _versions(),
+        }
+        info.update(meta or {})
+        t_end = float(k_done * dt)
+        result = Result(signals=signals_out, meta=info, status=status, t_end=t_end,
+                        message=message)
+    return result
+
+
+def log_bytes(samples: int, nv: int, p: int) -> int:
+    """Memory [bytes] the log of a run takes, at most: 4 plant signals and up to ~10 controller
+    signals of ``nv`` per sample, θ̂ (``p``), t and V."""
+    return int(samples) * 8 * (14 * nv + p + 2)
 
 
 def lyapunov(plant_robot, controller: Controller, s: dict[str, FloatArray]) -> FloatArray | None:

@@ -1,0 +1,83 @@
+"""Interruptions, handled once: SIGTERM behaves like Ctrl-C, and work that must finish whole
+(saving a result, computing its metrics) is shielded from a second Ctrl-C.
+
+Signal handlers can only be set in the main thread; elsewhere these helpers do nothing (a worker
+thread is never interrupted by a signal anyway).
+"""
+
+from __future__ import annotations
+
+import logging
+import signal
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
+
+__all__ = ["deferred_interrupts", "exit_code", "terminate_as_interrupt"]
+
+log = logging.getLogger(__name__)
+
+#: the last signal that interrupted this process (SIGINT or SIGTERM), for the exit code
+_last: list[int] = []
+
+
+def _in_main_thread() -> bool:
+    return threading.current_thread() is threading.main_thread()
+
+
+def _raise_interrupt(signum, frame) -> None:
+    _last.append(signum)
+    raise KeyboardInterrupt(signal.Signals(signum).name)
+
+
+def _note_sigint(signum, frame) -> None:
+    _last.append(signum)
+    raise KeyboardInterrupt
+
+
+@contextmanager
+def terminate_as_interrupt() -> Iterator[None]:
+    """Inside, SIGTERM raises ``KeyboardInterrupt`` like Ctrl-C does, so a run stops with status
+    ``interrupted`` and keeps its log instead of dying with nothing saved."""
+    if not _in_main_thread():
+        yield
+        return
+    _last.clear()
+    old_term = signal.signal(signal.SIGTERM, _raise_interrupt)
+    old_int = signal.signal(signal.SIGINT, _note_sigint)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old_term)
+        signal.signal(signal.SIGINT, old_int)
+
+
+@contextmanager
+def deferred_interrupts(what: str = "saving what was computed") -> Iterator[list[int]]:
+    """Inside, SIGINT and SIGTERM are recorded (and a line says so), not raised: the block runs to
+    its end. The caller reads the list it gets to learn whether one came."""
+    received: list[int] = []
+    if not _in_main_thread():
+        yield received
+        return
+
+    def hold(signum, frame) -> None:
+        received.append(signum)
+        _last.append(signum)
+        if len(received) == 1:
+            log.warning("%s received: %s first, then stopping", signal.Signals(signum).name, what)
+
+    old_int = signal.signal(signal.SIGINT, hold)
+    old_term = signal.signal(signal.SIGTERM, hold)
+    try:
+        yield received
+    finally:
+        signal.signal(signal.SIGINT, old_int)
+        signal.signal(signal.SIGTERM, old_term)
+
+
+def exit_code() -> int:
+    """The conventional exit code of an interrupted command: 128 + the signal (130 for SIGINT,
+    143 for SIGTERM)."""
+    signum = _last[-1] if _last else signal.SIGINT
+    return 128 + int(signum)
