@@ -30,6 +30,10 @@ __all__ = ["FORMAT", "FORMAT_VERSION", "Result", "load_result"]
 
 FORMAT = "ofsmc-result"
 FORMAT_VERSION = 1
+STATUSES = ("ok", "diverged", "interrupted")
+#: signals with one column per joint
+JOINT_SIGNALS = ("q", "v", "q_d", "qd_d", "qdd_d", "q_meas", "tau_cmd", "tau", "tau_applied",
+                 "q_hat", "v_hat", "S")
 
 
 @dataclass
@@ -102,6 +106,10 @@ def load_result(path: str | Path) -> Result:
             f"{path}: not an ofsmc result file (expected an .npz archive written by ofsmc; "
             f"it may be truncated): {err}"
         ) from err
+    if not isinstance(archive, np.lib.npyio.NpzFile):
+        raise ResultFileError(
+            f"{path}: a single NumPy array (.npy data), not an ofsmc result; expected an .npz "
+            "archive written by ofsmc (Result.save)")
     if "__ofsmc__" not in names:
         raise ResultFileError(f"{path}: an .npz archive but not an ofsmc result (no header)")
     try:
@@ -109,15 +117,59 @@ def load_result(path: str | Path) -> Result:
         signals = {k: archive[k] for k in names if k != "__ofsmc__"}
     except (zipfile.BadZipFile, ValueError, OSError, EOFError, json.JSONDecodeError) as err:
         raise ResultFileError(f"{path}: ofsmc result file is damaged or truncated: {err}") from err
+    if not isinstance(header, dict):
+        raise ResultFileError(f"{path}: the ofsmc header is a JSON {type(header).__name__}; "
+                              "expected a JSON object")
     if header.get("format") != FORMAT:
         raise ResultFileError(f"{path}: header format {header.get('format')!r}, expected {FORMAT}")
-    if int(header.get("version", -1)) > FORMAT_VERSION:
+    version = header.get("version")
+    if isinstance(version, bool) or not isinstance(version, int):
+        raise ResultFileError(f"{path}: header version {version!r}; expected a whole number "
+                              f"(this ofsmc writes {FORMAT_VERSION})")
+    if version > FORMAT_VERSION:
         raise ResultFileError(
-            f"{path}: result format version {header.get('version')} is newer than this ofsmc "
+            f"{path}: result format version {version} is newer than this ofsmc "
             f"reads ({FORMAT_VERSION}); upgrade ofsmc"
         )
+    meta, status = header.get("meta", {}), header.get("status", "ok")
+    if not isinstance(meta, dict):
+        raise ResultFileError(f"{path}: header meta is a {type(meta).__name__}; expected an object")
+    if status not in STATUSES:
+        raise ResultFileError(f"{path}: status {status!r}; expected one of {', '.join(STATUSES)}")
+    try:
+        t_end = float(header.get("t_end", 0.0))
+    except (TypeError, ValueError):
+        raise ResultFileError(f"{path}: header t_end {header.get('t_end')!r} is not a time "
+                              "[s]") from None
+    _check_signals(path, signals)
+    return Result(signals=signals, meta=meta, status=status, t_end=t_end,
+                  message=str(header.get("message", "")))
+
+
+def _check_signals(path: Path, signals: dict[str, np.ndarray]) -> None:
+    """Every signal has one row per sample of ``t``; joint signals are ``(n, nv)``."""
     for key in ("t", "q", "tau"):
         if key not in signals:
             raise ResultFileError(f"{path}: result file lacks the signal {key!r}")
-    return Result(signals=signals, meta=header.get("meta", {}), status=header.get("status", "ok"),
-                  t_end=float(header.get("t_end", 0.0)), message=header.get("message", ""))
+    t = signals["t"]
+    if t.ndim != 1 or t.dtype.kind not in "fi":
+        raise ResultFileError(f"{path}: signal 't' has shape {t.shape} and dtype {t.dtype}; "
+                              "expected a 1-D array of times [s]")
+    n = t.size
+    nv = None
+    for key, arr in signals.items():
+        if arr.dtype.kind not in "fiub":
+            raise ResultFileError(f"{path}: signal {key!r} has dtype {arr.dtype}; expected "
+                                  "numbers")
+        if arr.shape[:1] != (n,):
+            raise ResultFileError(f"{path}: signal {key!r} has shape {arr.shape}; expected "
+                                  f"{n} rows, one per sample of t")
+        if key in JOINT_SIGNALS:
+            if arr.ndim != 2:
+                raise ResultFileError(f"{path}: signal {key!r} has shape {arr.shape}; expected "
+                                      "(samples, joints)")
+            if nv is None:
+                nv = arr.shape[1]
+            elif arr.shape[1] != nv:
+                raise ResultFileError(f"{path}: signal {key!r} has {arr.shape[1]} joints, "
+                                      f"others {nv}")

@@ -33,6 +33,7 @@ log = logging.getLogger(__name__)
 
 GHOST_COLOR = np.array([0.25, 0.55, 1.0, 0.3])
 PATH_COLOR = 0xE8731A
+GRID_COLOR = 0x9AA4B0
 DESIRED_COLOR = 0x3A7BD5
 LOOP = 1_000_000  # repetitions of the HTML animation: effectively forever
 
@@ -175,13 +176,7 @@ def _build_scene(viewer, results: Sequence, *, ghost: bool, spacing: float | Non
     reach = max(_reach(rb) for rb in robots)
     if spacing is None:
         spacing = 1.5 * reach
-    # look at the middle of the row of robots from the front, a little above
-    centre = [0.0, 0.5 * (len(robots) - 1) * spacing, 0.3 * reach]
-    distance = 1.6 * reach + 0.5 * (len(robots) - 1) * spacing
-    viewer["/Cameras/default"].set_transform(tf.translation_matrix(centre))
-    # the camera's own frame is y-up: [x, y, z] there is [x, −z, y] in the world
-    viewer["/Cameras/default/rotated/<object>"].set_property(
-        "position", [distance, 0.7 * distance, distance * 0.6])
+    _frame_camera(viewer, results, robots, spacing)
     for i, (res, robot) in enumerate(zip(results, robots, strict=True)):
         root = f"ofsmc/run{i}"
         viewer[root].set_transform(tf.translation_matrix([0.0, i * spacing, 0.0]))
@@ -197,14 +192,100 @@ def _build_scene(viewer, results: Sequence, *, ghost: bool, spacing: float | Non
             shadow = MeshcatVisualizer(robot.model, empty, shapes.copy())
             shadow.initViewer(viewer=viewer)
             shadow.loadViewerModel(rootNodeName=f"{root}/ghost", visual_color=GHOST_COLOR)
-        for points, color, name in ((_ee_path(robot, res.signals["q"]), PATH_COLOR, "path"),
-                                    (_ee_path(robot, res.signals["q_d"]), DESIRED_COLOR,
-                                     "desired_path")):
+        if shadow is not None and "q_d" not in res.signals:
+            log.warning("%s has no desired trajectory (q_d): no ghost drawn", robot.name)
+        paths = [(_ee_path(robot, res.signals["q"]), PATH_COLOR, "path")]
+        if "q_d" in res.signals:
+            paths.append((_ee_path(robot, res.signals["q_d"]), DESIRED_COLOR, "desired_path"))
+        for points, color, name in paths:
             viewer[f"{root}/{name}"].set_object(
                 mg.Line(mg.PointsGeometry(points.T.astype(np.float32)),
                         mg.LineBasicMaterial(color=color, linewidth=2)))
         drawn.append(_Drawn(robot, viz, shadow, root))
     return drawn
+
+
+#: vertical field of view of meshcat's default camera [deg]
+CAMERA_FOV = 75.0
+
+
+def swept_points(robot, q: np.ndarray, samples: int = 60) -> np.ndarray:
+    """World positions [m] of every joint origin and the end effector over ``samples`` frames
+    of the motion ``q`` (shape ``(k, 3)``): the volume the arm sweeps."""
+    import pinocchio as pin
+
+    model, data = robot.model, robot.model.createData()
+    fid = model.getFrameId(robot.end_effector_frame())
+    rows = q[:: max(1, q.shape[0] // samples)] if q.shape[0] else robot.posture()[None]
+    pts = [np.zeros(3)]
+    for row in rows:
+        pin.framesForwardKinematics(model, data, robot.configuration(row))
+        pts.extend(data.oMi[j].translation.copy() for j in range(model.njoints))
+        pts.append(data.oMf[fid].translation.copy())
+    return np.array(pts)
+
+
+def camera_pose(points: np.ndarray, *, aspect: float = 4 / 3
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """``(target, position)`` [m, world] of a camera that sees every point: the target is the
+    centre of their bounding box, the camera looks at it from the front-right and above
+    (direction (1, −0.8, 0.6)) from the distance at which a sphere around the box fills the
+    narrower field of view."""
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    target = 0.5 * (lo + hi)
+    radius = max(0.25, 0.5 * float(np.linalg.norm(hi - lo)))
+    half = np.radians(CAMERA_FOV) / 2
+    half = min(half, np.arctan(np.tan(half) * aspect))
+    distance = 1.05 * radius / np.sin(half)
+    direction = np.array([1.0, -0.8, 0.6])
+    return target, target + distance * direction / np.linalg.norm(direction)
+
+
+def ground_grid(lo: np.ndarray, hi: np.ndarray):
+    """Grid lines in the plane z = 0 covering the footprint ``[lo, hi]`` of the motion with a
+    margin, at a round spacing (0.05, 0.1, 0.25, 0.5 or 1 m: about 10–20 cells across)."""
+    import meshcat.geometry as mg
+
+    size = max(0.4, 1.4 * float(max(hi[0] - lo[0], hi[1] - lo[1])))
+    step = next(s for s in (0.05, 0.1, 0.25, 0.5, 1.0, 2.0) if size / s <= 20)
+    half = step * np.ceil(0.5 * size / step)
+    cx = step * np.round(0.5 * (lo[0] + hi[0]) / step)
+    cy = step * np.round(0.5 * (lo[1] + hi[1]) / step)
+    ticks = np.arange(-half, half + 0.5 * step, step)
+    segs = []
+    for x in ticks:
+        segs += [[cx + x, cy - half, 0.0], [cx + x, cy + half, 0.0]]
+    for y in ticks:
+        segs += [[cx - half, cy + y, 0.0], [cx + half, cy + y, 0.0]]
+    pts = np.array(segs, dtype=np.float32).T
+    return mg.LineSegments(mg.PointsGeometry(pts), mg.LineBasicMaterial(color=GRID_COLOR))
+
+
+def _frame_camera(viewer, results, robots, spacing: float) -> None:
+    """Aim the camera at the volume the motion sweeps and put the grid under the bases."""
+    import meshcat.transformations as tf
+
+    pts = []
+    for i, (res, robot) in enumerate(zip(results, robots, strict=True)):
+        offset = np.array([0.0, i * spacing, 0.0])
+        for key in ("q", "q_d"):
+            if key in res.signals:
+                pts.append(swept_points(robot, res.signals[key]) + offset)
+    target, position = camera_pose(np.vstack(pts))
+    # three.js aims the camera at the world origin whatever its parent frame: move the scene
+    # (robots, grid, axes) so that the swept volume's centre sits there instead
+    shift = tf.translation_matrix(-target)
+    viewer["ofsmc"].set_transform(shift)
+    viewer["/Axes"].set_transform(shift)
+    # meshcat's own 20 m grid renders only far from the camera in software GL (headless
+    # Chromium): draw a ground grid sized to the motion instead, in the bases' plane z = 0
+    viewer["/Grid"].set_property("visible", False)
+    lo, hi = np.vstack(pts).min(axis=0), np.vstack(pts).max(axis=0)
+    viewer["ofsmc/ground"].set_object(ground_grid(lo, hi))
+    rel = position - target
+    # the camera's own frame is y-up: world [x, y, z] is [x, z, −y] there
+    viewer["/Cameras/default/rotated/<object>"].set_property(
+        "position", [float(rel[0]), float(rel[2]), float(-rel[1])])
 
 
 def _reach(robot) -> float:
@@ -271,7 +352,7 @@ def _animate(viewer, drawn: list[_Drawn], results: Sequence, fps: float, speed: 
             with anim.at_frame(viewer, f) as frame:
                 for node, T in _placements(d, d.viz, res.signals["q"][k]):
                     frame[node].set_transform(T)
-                if d.ghost is not None:
+                if d.ghost is not None and "q_d" in res.signals:
                     for node, T in _placements(d, d.ghost, res.signals["q_d"][k]):
                         frame[node].set_transform(T)
     return anim, n_frames
@@ -325,7 +406,7 @@ def replay_live(results, *, fps: float = 30.0, speed: float = 1.0, ghost: bool =
                 k = ii[min(f, ii.size - 1)]
                 for node, T in _placements(d, d.viz, res.signals["q"][k]):
                     viewer[node].set_transform(T)
-                if d.ghost is not None:
+                if d.ghost is not None and "q_d" in res.signals:
                     for node, T in _placements(d, d.ghost, res.signals["q_d"][k]):
                         viewer[node].set_transform(T)
             delay = t0 + (f + 1) / fps - time.perf_counter()
