@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import sys
 from collections.abc import Sequence
 
@@ -489,14 +490,22 @@ def _finite_list(arr: np.ndarray) -> list[float | None]:
     return [float(x) if np.isfinite(x) else None for x in arr]
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    import logging
+class _StderrHandler(logging.Handler):
+    """Writes to whatever ``sys.stderr`` is at the time (tests and callers may swap it)."""
 
+    def emit(self, record: logging.LogRecord) -> None:
+        try:
+            sys.stderr.write(self.format(record) + "\n")
+        except Exception:  # logging must never raise
+            self.handleError(record)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
     parser = get_argument_parser()
     args = parser.parse_args(argv)
     root = logging.getLogger("ofsmc")
     if not root.handlers:  # the application, not the library, decides where messages go
-        handler = logging.StreamHandler(sys.stderr)
+        handler = _StderrHandler()
         handler.setFormatter(logging.Formatter("ofsmc: %(message)s"))
         root.addHandler(handler)
         root.setLevel(logging.WARNING)

@@ -34,6 +34,12 @@ class Controller(ABC):
     """
 
     name: str = "controller"
+    #: plausible range of a measurement: a sample with any ``|q_i|`` above it [rad or m] (or
+    #: ``|q̇_i|`` above ``max_velocity`` [rad/s or m/s]) is refused like a NaN. A finite but
+    #: absurd encoder value would otherwise enter the observer and θ̂ and take many samples to
+    #: wash out. Set them on the instance to change them.
+    max_position: float = 1e3
+    max_velocity: float = 1e4
 
     def __init__(self, robot, reference: Reference, dt: float, *, observer: Observer | None,
                  output_feedback: bool, tau_max) -> None:
@@ -104,8 +110,14 @@ class Controller(ABC):
             )
         nv = self.robot.nv
         q_measured = as_vector("q_measured", q_measured, nv, error=MeasurementError)
+        if np.max(np.abs(q_measured)) > self.max_position:
+            raise MeasurementError(f"q_measured={q_measured} is beyond the plausible range "
+                                   f"|q| ≤ {self.max_position:g} (max_position)")
         if v_measured is not None:
             v_measured = as_vector("v_measured", v_measured, nv, error=MeasurementError)
+            if np.max(np.abs(v_measured)) > self.max_velocity:
+                raise MeasurementError(f"v_measured={v_measured} is beyond the plausible range "
+                                       f"|q̇| ≤ {self.max_velocity:g} (max_velocity)")
         elif self.observer is None:
             raise ConfigError(f"{self.name} has no velocity observer, so step() needs v_measured")
         saved = self._save()
@@ -114,7 +126,7 @@ class Controller(ABC):
         except BaseException:
             self._restore(saved)
             raise
-        if not (np.all(np.isfinite(tau)) and self._state_is_finite()):
+        if not (np.all(np.isfinite(self.signals["tau_cmd"])) and self._state_is_finite()):
             self._restore(saved)
             raise MeasurementError(
                 f"{self.name}: the sample at t={t:g} s (q_measured={q_measured}) gives a "

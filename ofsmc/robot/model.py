@@ -107,9 +107,11 @@ def repair_inertias(model: pin.Model, *, what: str = "model") -> list[dict]:
         if lam[0] >= -tol and lam[0] + lam[1] >= lam[2] - tol:
             continue
         new = _project_moments(lam)
+        before = np.array(inertia.inertia, dtype=float, copy=True)
         fixed = (R * new) @ R.T
-        model.inertias[j] = pin.Inertia(inertia.mass, inertia.lever, 0.5 * (fixed + fixed.T))
-        rel = float(np.linalg.norm(fixed - inertia.inertia) / np.linalg.norm(inertia.inertia))
+        fixed = 0.5 * (fixed + fixed.T)
+        rel = float(np.linalg.norm(fixed - before) / np.linalg.norm(before))
+        model.inertias[j] = pin.Inertia(float(inertia.mass), np.array(inertia.lever), fixed)
         changes.append({"joint": model.names[j], "moments_before": lam.tolist(),
                         "moments_after": new.tolist(), "relative_change": rel})
         log.warning("%s: repaired the inertia of the body moved by joint %r: principal moments "

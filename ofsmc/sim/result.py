@@ -100,16 +100,16 @@ def load_result(path: str | Path) -> Result:
         with open(path, "rb") as fh:
             raw = fh.read()
         archive = np.load(io.BytesIO(raw), allow_pickle=False)
+        if not isinstance(archive, np.lib.npyio.NpzFile):
+            raise ResultFileError(
+                f"{path}: a single NumPy array (.npy data), not an ofsmc result; expected an "
+                ".npz archive written by ofsmc (Result.save)")
         names = archive.files
     except (zipfile.BadZipFile, ValueError, OSError, EOFError) as err:
         raise ResultFileError(
             f"{path}: not an ofsmc result file (expected an .npz archive written by ofsmc; "
             f"it may be truncated): {err}"
         ) from err
-    if not isinstance(archive, np.lib.npyio.NpzFile):
-        raise ResultFileError(
-            f"{path}: a single NumPy array (.npy data), not an ofsmc result; expected an .npz "
-            "archive written by ofsmc (Result.save)")
     if "__ofsmc__" not in names:
         raise ResultFileError(f"{path}: an .npz archive but not an ofsmc result (no header)")
     try:
