@@ -229,7 +229,7 @@ def camera_pose(points: np.ndarray, *, aspect: float = 4 / 3
                 ) -> tuple[np.ndarray, np.ndarray]:
     """``(target, position)`` [m, world] of a camera that sees every point: the target is the
     centre of their bounding box, the camera looks at it from the front-right and above
-    (direction (1, −0.8, 0.6)) from the distance at which a sphere around the box fills the
+    (direction (1, −0.8, 0.6), steeper (1, −0.8, 1.8) for a flat, planar motion) from the distance at which a sphere around the box fills the
     narrower field of view."""
     lo, hi = points.min(axis=0), points.max(axis=0)
     target = 0.5 * (lo + hi)
@@ -237,7 +237,9 @@ def camera_pose(points: np.ndarray, *, aspect: float = 4 / 3
     half = np.radians(CAMERA_FOV) / 2
     half = min(half, np.arctan(np.tan(half) * aspect))
     distance = 1.05 * radius / np.sin(half)
-    direction = np.array([1.0, -0.8, 0.6])
+    flat = (hi[2] - lo[2]) < 0.2 * max(hi[0] - lo[0], hi[1] - lo[1])
+    # a planar motion is seen best from higher above
+    direction = np.array([1.0, -0.8, 1.8 if flat else 0.6])
     return target, target + distance * direction / np.linalg.norm(direction)
 
 
