@@ -227,10 +227,11 @@ def swept_points(robot, q: np.ndarray, samples: int = 60) -> np.ndarray:
 
 def camera_pose(points: np.ndarray, *, aspect: float = 4 / 3
                 ) -> tuple[np.ndarray, np.ndarray]:
-    """``(target, position)`` [m, world] of a camera that sees every point: the target is the
-    centre of their bounding box, the camera looks at it from the front-right and above
-    (direction (1, −0.8, 0.6), steeper (1, −0.8, 1.8) for a flat, planar motion) from the distance at which a sphere around the box fills the
-    narrower field of view."""
+    """``(target, position)`` [m, world] of a camera that sees every point.
+
+    The target is the centre of their bounding box; the camera looks at it from the front-right
+    and above (direction (1, −0.8, 0.6), steeper (1, −0.8, 1.8) for a flat, planar motion) from
+    the distance at which a sphere around the box fills the narrower field of view."""
     lo, hi = points.min(axis=0), points.max(axis=0)
     target = 0.5 * (lo + hi)
     radius = max(0.25, 0.5 * float(np.linalg.norm(hi - lo)))
