@@ -88,17 +88,40 @@ def test_claim_5b_exact_model_observer_is_not_worse(runs, claims) -> None:
     assert not claims["5b"].holds
 
 
-def test_claim_6_smo(runs, claims) -> None:
-    smo, comp = runs["fig7"], runs["smo-compensated"]
+def test_claim_6_smo_pinned_reading(runs, claims) -> None:
+    """The pinned reading (SPEC §2): bounded, switching, and θ̂1 drifting after 4 s."""
+    smo, escape = runs["fig7"], runs["smo-escape"]
+    assert smo.status == "ok" and smo.t_end == pytest.approx(8.0)
     e = smo.signals["e_tilde"][:, 0]
     assert np.abs(e).max() > 0 and np.sum(np.diff(np.sign(e)) != 0) > 100
     assert claims["6a"].holds and claims["6b"].holds and claims["6c"].holds
-    # with the compensation term the loop escapes at once, without it only later
-    assert comp.status == "diverged" and comp.t_end < 1.0
-    assert smo.t_end > comp.t_end
-    assert claims["6e"].holds
-    # θ̂1 does not drift before the escape (it starts at the true value, as pinned)
-    assert not claims["6d"].holds
+    th1, t = smo.signals["theta_hat"][:, 0], smo.t
+    first = np.abs(th1[t <= 1.0] - th1[0]).max()
+    after4 = abs(th1[-1] - th1[np.searchsorted(t, 4.0)])
+    assert after4 > first  # the drift after 4 s is larger than the first second's change
+    assert claims["6d"].holds
+    # the discontinuous −K sgn(ŝ) in (28) makes the bounded loop escape
+    assert escape.status == "diverged" and escape.t_end < smo.t_end
+    assert claims["6e"].holds and claims["6f"].holds
+    # the observer tracks the measured position far inside its switching layer
+    assert np.abs(e[t > 1.0]).max() < smo.meta["scenario"]["controller"]["smo"]["lambda1o"]
+
+
+def test_claim_6_printed_readings(runs, claims) -> None:
+    """Each printed reading escapes at 1 ms, the printed v at once (before the first switch of
+    the reference at 4 s), the printed W at that first switch, where the observer's switching
+    authority is below the reference's acceleration."""
+    w, w_fine = runs["smo-printed-w"], runs["smo-printed-w-fine"]
+    nov, nov_fine = runs["smo-printed-w-nov"], runs["smo-printed-w-nov-fine"]
+    v, v_fine = runs["smo-printed-v"], runs["smo-printed-v-fine"]
+    for res in (w, nov, v):
+        assert res.status == "diverged"
+    assert v.t_end < 4.0 < nov.t_end and 4.0 < w.t_end
+    assert w_fine.t_end > w.t_end  # the finer period carries the printed W further
+    auth = claims["6h"].numbers["authority"]
+    assert min(auth["authority"]) < max(auth["max_qdd_d"])
+    assert v_fine.status == "diverged"
+    assert not (claims["6g"].holds or claims["6h"].holds or claims["6i"].holds)
 
 
 def test_claim_7_lyapunov(runs, claims) -> None:
@@ -123,6 +146,7 @@ def test_paper_command_writes_figures_and_claims(tmp_path: Path, capsys) -> None
         png = tmp_path / f"{name}.png"
         assert png.is_file() and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     data = json.loads((tmp_path / "claims.json").read_text())
-    assert {c["id"] for c in data} >= {"1", "2", "3", "4", "5a", "5b", "6a", "6e", "7", "8"}
+    assert {c["id"] for c in data} >= {"1", "2", "3", "4", "5a", "5b", "6a", "6e", "6f", "6g",
+                                        "6h", "6i", "7", "8"}
     assert all(set(c) == {"id", "claim", "measured", "holds"} for c in data)
     assert (tmp_path / "claims.md").read_text().startswith("| id | claim |")

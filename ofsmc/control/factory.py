@@ -48,7 +48,9 @@ class ControllerSpec:
         theta_hat: initial/fixed estimate (default the robot's θ).
         tau_max: torque limit [N·m] (default the robot's effort limits; ``inf`` none).
         levant: Levant differentiator gains.
-        smo: sliding-mode observer gains (smo-asmc); smo_k_feedback, smo_lam, smo_eta its law.
+        smo: sliding-mode observer gains (smo-asmc); smo_k_feedback, smo_lam, smo_eta its law;
+            smo_switch the K of the extra −K sgn(ŝ) term (0: none); smo_reconstruct the paper's
+            reconstructed s and q̈_r in the adaptation.
         ct_omega: computed-torque bandwidth [rad/s].
     """
 
@@ -66,6 +68,8 @@ class ControllerSpec:
     smo_k_feedback: float | tuple[float, ...] = (25.0, 30.0)
     smo_lam: float = 0.5
     smo_eta: float = 3.0
+    smo_switch: float = 0.0
+    smo_reconstruct: bool = True
     ct_omega: float = 20.0
 
     def __post_init__(self) -> None:
@@ -112,7 +116,9 @@ def make_controller(spec: ControllerSpec, robot, reference: Reference, dt: float
     if name == "smo-asmc":
         return SMOAdaptiveController(robot, reference, dt, k_feedback=spec.smo_k_feedback,
                                      lam=spec.smo_lam, eta=spec.smo_eta, theta_hat=theta_hat,
-                                     observer=spec.smo, tau_max=spec.tau_max)
+                                     observer=spec.smo, tau_max=spec.tau_max,
+                                     switching_gain=spec.smo_switch,
+                                     reconstruct=spec.smo_reconstruct)
     if name == "ct":
         model = robot if theta_hat is None else robot.with_theta(theta_hat, check=False)
         return ComputedTorqueController(

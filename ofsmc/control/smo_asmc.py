@@ -1,15 +1,30 @@
-r"""The SMO-based adaptive output-feedback controller (27)–(28), the paper's comparison.
+r"""The SMO-based adaptive output-feedback controller (27)–(28), the paper's comparison, in the
+reading that reproduces Figs 7–11 (SPEC §2):
 
 .. math::
 
-    \tau = Y(q, \hat q_2, \dot q_r, \ddot q_r)\hat\theta - \mathcal K \hat s, \quad
+    \tau = Y(q, \hat q_2, \dot q_r, \ddot q_r)\hat\theta - \mathcal K \hat s\;
+           [-\,K\,\mathrm{sgn}(\hat s)], \quad
+    \hat s = (\hat q_2 - \dot q_d) + \Lambda(q - q_d), \quad
     \dot q_r = \dot q_d - \Lambda(q - q_d), \quad
     \ddot q_r = \ddot q_d - \Lambda(\hat q_2 - \dot q_d),
 
-with the projection-free law :math:`\dot{\hat\theta} = -\eta\, Y^T s`, where (paper)
-:math:`s = \hat s - \lambda_{1o}\,\mathrm{sgn}(\tilde e)`, and the observer's
-:math:`W = -(\hat M(q)\Lambda + \hat C(q, \dot q_r) + \mathcal K)` built from θ̂ through the
-regressor (θ̂ need not be physical).
+the sliding variables of :func:`ofsmc.control.kernels.sliding_pre` with the measured q and the
+observer's q̂2 (the same kernel every sliding-mode controller runs). The projection-free
+adaptation uses the paper's reconstruction of the unknown s and q̈_r from the observer's switching
+term (section 4), through the same gradient law as ASMC (16) without projection:
+
+.. math::
+
+    \dot{\hat\theta} = -\eta\,Y^T(q, \hat q_2, \dot q_r,
+        \ddot q_r + \lambda_{1o}\Lambda\,\mathrm{sgn}(\tilde e))\,
+        (\hat s - \lambda_{1o}\,\mathrm{sgn}(\tilde e)).
+
+With the controller's own regressor and ŝ instead (``reconstruct=False``) θ̂1 does not drift.
+The observer's :math:`W = -(\hat M(q)\Lambda + \hat C(q, \dot q_r) + \mathcal K)` is the n-link
+form of the paper's printed 2×2 entries (their Coriolis part differs from the Christoffel Ĉ with
+negligible effect), built from θ̂ through the regressor, so θ̂ need not be physical. The escape
+experiment of claim 6e adds the discontinuous term ``−K sgn(ŝ)`` (``switching_gain=K``).
 """
 
 from __future__ import annotations
@@ -17,7 +32,10 @@ from __future__ import annotations
 import numpy as np
 
 from ofsmc._validation import FloatArray, as_vector, broadcast_vector, require_positive
+from ofsmc.control import kernels
 from ofsmc.control.base import Controller
+from ofsmc.control.shared import GradientAdaptation
+from ofsmc.errors import ConfigError
 from ofsmc.observers.sliding_mode import SlidingModeObserver, SlidingModeObserverConfig
 from ofsmc.reference import Reference
 
@@ -33,6 +51,9 @@ class SMOAdaptiveController(Controller):
         eta: adaptation gain η (Γ⁻¹ in the paper's notation), scalar or per parameter.
         theta_hat: initial estimate (default the robot's θ).
         observer: :class:`SlidingModeObserverConfig`.
+        switching_gain: K ≥ 0 of the discontinuous term −K sgn(ŝ) added to (28) (0: none).
+        reconstruct: adapt with the paper's reconstructed s and q̈_r (True) or with the
+            controller's own ŝ and regressor (False).
     """
 
     name = "smo-asmc"
@@ -40,15 +61,20 @@ class SMOAdaptiveController(Controller):
     def __init__(self, robot, reference: Reference, dt: float, *,
                  k_feedback=(25.0, 30.0), lam=0.5, eta=3.0,
                  theta_hat: FloatArray | None = None,
-                 observer: SlidingModeObserverConfig | None = None, tau_max=None) -> None:
+                 observer: SlidingModeObserverConfig | None = None, tau_max=None,
+                 switching_gain: float = 0.0, reconstruct: bool = True) -> None:
         require_positive("k_feedback", k_feedback)
         require_positive("lam", lam)
         require_positive("eta", eta)
+        if not switching_gain >= 0:
+            raise ConfigError(f"switching_gain={switching_gain} must be ≥ 0")
         nv, p = robot.nv, robot.parameterization.size
         self._kfb = broadcast_vector("k_feedback", k_feedback, nv)
-        self._lam = broadcast_vector("lam", lam, nv)
-        self._eta = broadcast_vector("eta", eta, p)
-        smo = SlidingModeObserver(nv, dt, self._lam, observer)
+        self.lam = broadcast_vector("lam", lam, nv)
+        self.adaptation = GradientAdaptation(broadcast_vector("eta", eta, p), None)
+        self.switching_gain = float(switching_gain)
+        self.reconstruct = bool(reconstruct)
+        smo = SlidingModeObserver(nv, dt, observer)
         super().__init__(robot, reference, dt, observer=smo, output_feedback=False,
                          tau_max=tau_max)
         self.smo = smo
@@ -57,47 +83,53 @@ class SMOAdaptiveController(Controller):
         self.theta_hat = self.theta0.copy()
         self._eye = np.eye(nv)
         self._zero = np.zeros(nv)
+        self._no_switch = np.zeros(nv)
+        self._ones = np.ones(nv)
 
     def reset(self, q0: FloatArray, v0: FloatArray | None = None, t0: float = 0.0) -> None:
         super().reset(q0, v0, t0)
         self.theta_hat = self.theta0.copy()
 
-    def _W(self, q: FloatArray, vr: FloatArray) -> FloatArray:
+    def W(self, q: FloatArray, vr: FloatArray) -> FloatArray:
         """−(M̂(q)Λ + Ĉ(q, q̇_r) + 𝒦), column by column through the regressor and θ̂
         (``Y(q, 0, 0, e_j)θ̂ − Y(q, 0, 0, 0)θ̂ = M̂ e_j``, ``Y(q, q̇_r, e_j, 0)θ̂ −
         Y(q, q̇_r, 0, 0)θ̂ = Ĉ(q, q̇_r) e_j``; friction columns cancel in the differences)."""
         r, th, z = self.robot, self.theta_hat, self._zero
 
         def torque(v, vr_, ar):
-            Y, known = r._regressor_and_known(q, v, vr_, ar)
-            return Y @ th + (0.0 if known is None else known)
+            Y, known = r.regressor_and_known(q, v, vr_, ar)
+            return Y @ th + known
 
         g = torque(z, z, z)
         c0 = torque(vr, z, z)
         W = np.empty((r.nv, r.nv))
         for j in range(r.nv):
             e = self._eye[j]
-            m_col = torque(z, z, e) - g
-            c_col = torque(vr, e, z) - c0
-            W[:, j] = -(m_col * self._lam[j] + c_col)
+            W[:, j] = -((torque(z, z, e) - g) * self.lam[j] + (torque(vr, e, z) - c0))
         W -= np.diag(self._kfb)
         return W
 
     def _control(self, t: float, q_meas: FloatArray, q: FloatArray, v: FloatArray,
                  qd: FloatArray, qd_d: FloatArray, qdd_d: FloatArray) -> FloatArray:
-        smo = self.smo
+        smo, n = self.smo, q_meas.size
         q2 = v  # the observer's velocity estimate
-        e1 = q_meas - qd
-        vr = qd_d - self._lam * e1
-        ar = qdd_d - self._lam * (q2 - qd_d)
-        s_hat = (q2 - qd_d) + self._lam * e1
-        Y, known = self.robot._regressor_and_known(q_meas, q2, vr, ar)
-        tau = Y @ self.theta_hat - self._kfb * s_hat
-        if known is not None:
-            tau += known
-        smo.W = self._W(q_meas, vr)
-        s_adapt = s_hat - smo.config.lambda1o * np.sign(smo.e_tilde)
+        s_hat, vr, ar, w1, w2 = (np.empty(n) for _ in range(5))
+        kernels.sliding_pre(q_meas, q2, qd, qd_d, qdd_d, self.lam, s_hat, vr, ar, w1, w2)
+        Y, known = self.robot.regressor_and_known(q_meas, q2, vr, ar)
+        tau = np.empty(n)
+        kernels.smc_torque(Y, self.theta_hat, known, s_hat, self._kfb, self._no_switch,
+                           self._ones, tau)
+        if self.switching_gain:
+            tau -= self.switching_gain * np.sign(s_hat)
+        smo.set_model(self.W(q_meas, vr), s_hat)
+        sgn = smo.sgn
+        lam1o = smo.config.lambda1o
+        if self.reconstruct:  # the paper's s = ŝ − λ1o sgn ẽ and [q̈]_r = q̈_r + λ1o Λ sgn ẽ
+            Y_adapt = self.robot.regressor(q_meas, q2, vr, ar + lam1o * self.lam * sgn)
+            s_adapt = s_hat - lam1o * sgn
+        else:
+            Y_adapt, s_adapt = Y, s_hat
         self.signals["S"] = s_hat
         self.signals["theta_hat"] = self.theta_hat
-        self.theta_hat = self.theta_hat - self.dt * self._eta * (s_adapt @ Y)
+        self.theta_hat = self.adaptation.step(self.theta_hat, Y_adapt, s_adapt, self.dt)
         return tau

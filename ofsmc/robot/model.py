@@ -349,6 +349,15 @@ class Robot:
         known = self._regressor_and_known(q, v, v_r, a_r)[1]
         return np.zeros(self.nv) if known is None else known
 
+    def regressor_and_known(
+        self, q: ArrayLike, v: ArrayLike, v_r: ArrayLike, a_r: ArrayLike
+    ) -> tuple[FloatArray, FloatArray]:
+        """``(regressor, known_torque)`` of one state from one regressor evaluation:
+        ``Y θ + known = M a_r + C(q, v) v_r + g``."""
+        q, v, v_r, a_r = self._check4(q, v, v_r, a_r)
+        Y, known = self._regressor_and_known(q, v, v_r, a_r)
+        return Y, (np.zeros(self.nv) if known is None else known)
+
     def slotine_li_torque(
         self, q: ArrayLike, v: ArrayLike, v_r: ArrayLike, a_r: ArrayLike
     ) -> FloatArray:

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["CLAIM_RUNS", "Claim", "claims_markdown", "evaluate_claims"]
+__all__ = ["CLAIM_RUNS", "Claim", "claims_markdown", "evaluate_claims", "switching_authority"]
 
 
 @dataclass(frozen=True)
@@ -31,7 +31,9 @@ class Claim:
 
 #: the scenarios every claim needs
 CLAIM_RUNS = ("fig1", "fig3", "fig4", "fig5", "fig6", "fig6-model-4", "fig6-model-0", "fig7",
-              "smo-compensated", "eps-0.05", "eps-0.05-nolimit")
+              "smo-escape", "smo-printed-w", "smo-printed-w-fine", "smo-printed-w-nov",
+              "smo-printed-w-nov-fine", "smo-printed-v", "smo-printed-v-fine", "eps-0.05",
+              "eps-0.05-nolimit")
 
 
 def _m(res) -> dict[str, Any]:
@@ -127,54 +129,119 @@ def _sign_changes(x: np.ndarray) -> int:
     return int(np.sum(s[1:] != s[:-1]))
 
 
-def claim_6(smo, compensated) -> list[Claim]:
+def claim_6(smo, escape) -> list[Claim]:
+    """6a–6f on the pinned reading (``fig7``, 20 s) and its escape run (``smo-escape``)."""
     s = smo.signals
     t = s["t"]
-    # before an escape, judge on the run up to 0.25 s before it
-    valid = t < max(t[-1] - 0.25, 0.0) if smo.status != "ok" else np.ones(t.size, bool)
-    e = s["e_tilde"][valid, 0]
+    e = s["e_tilde"][:, 0]
     de = np.diff(e) / smo.meta["dt"]
-    v1 = s["v_comp"][valid, 0]
-    th1 = s["theta_hat"][valid, 0]
+    v1 = s["v_comp"][:, 0]
+    th1 = s["theta_hat"][:, 0]
     true1 = smo.meta["theta_true"][0]
     changes = _sign_changes(e)
     v_flips = _sign_changes(v1)
     switching = e != 0  # sgn(ẽ) = 0 (exactly at rest, t = 0) gives v = 0 by definition
     v_min = float(np.abs(v1[switching]).min()) if switching.any() else 0.0
-    dev = np.abs(th1 - true1)
-    early = dev[t[valid] <= 1.0]
-    late_drift = float(dev[-1]) if dev.size else 0.0
-    t_last = float(t[valid][-1]) if valid.any() else 0.0
-    escape = float(np.abs(s["theta_hat"][:, 0] - true1).max())
-    out = [
+    first = t <= 1.0
+    change_first = float(np.abs(th1[first] - th1[0]).max())
+    dev_first = float(np.abs(th1[first] - true1).max())
+    k4 = min(int(np.searchsorted(t, 4.0)), t.size - 1)
+    drift_late = float(th1[-1] - th1[k4])
+    bounded = smo.status == "ok"
+    rms_de = float(np.sqrt(np.mean(de * de))) if de.size else 0.0
+    return [
         Claim("6a", "The SMO's position error ẽ1 is not zero and switches (Fig 7)",
               f"max |ẽ1| = {np.abs(e).max():.3g} rad, {changes} sign changes in "
-              f"{t[valid][-1]:.2f} s; rule: max |ẽ1| > 0 and > 100 sign changes",
+              f"{t[-1]:.2f} s; rule: max |ẽ1| > 0 and > 100 sign changes",
               bool(np.abs(e).max() > 0 and changes > 100),
               {"max_abs": float(np.abs(e).max()), "sign_changes": changes}),
         Claim("6b", "The derivative of the SMO's position error is not zero (Fig 9)",
-              f"RMS dẽ1/dt = {np.sqrt(np.mean(de * de)):.3g} rad/s; rule: > 1e-3",
-              bool(np.sqrt(np.mean(de * de)) > 1e-3), {"rms": float(np.sqrt(np.mean(de * de)))}),
+              f"RMS dẽ1/dt = {rms_de:.3g} rad/s; rule: > 1e-3", bool(rms_de > 1e-3),
+              {"rms": rms_de}),
         Claim("6c", "The compensation term v1 is discontinuous (Fig 10)",
               f"|v1| ≥ {v_min:.3g} whenever ẽ1 ≠ 0 and v1 changes sign {v_flips} times, each a "
               f"jump of at least {2 * v_min:.3g}; rule: bounded away from 0 and > 100 sign "
               "changes", bool(v_min > 0 and v_flips > 100),
               {"min_abs": v_min, "sign_changes": v_flips}),
         Claim("6d", "θ̂1 approaches its true value and then drifts without projection (Fig 11)",
-              f"θ̂(0) = θ here (pinned), so the approach is trivial; |θ̂1 − θ1| ≤ "
-              f"{early.max() if early.size else 0:.3g} in the first second and "
-              f"{late_drift:.3g} at t = {t_last:.2f} s, {escape:.3g} during the escape; "
-              "rule: the error at the end of the pre-escape window is larger than in the first "
-              "second (a drift)",
-              bool(early.size and late_drift > early.max()),
-              {"early_max": float(early.max()) if early.size else 0.0, "late": late_drift}),
-        Claim("6e", "Injecting the discontinuous compensation v makes the loop escape",
-              f"with v: {compensated.status} at t = {compensated.t_end:.3f} s; without v: "
-              f"{smo.status} at t = {smo.t_end:.3f} s; rule: diverges within 1 s with v",
-              bool(compensated.status == "diverged" and compensated.t_end < 1.0),
-              {"t_end_with_v": compensated.t_end, "t_end_without_v": smo.t_end,
-               "status_without_v": smo.status}),
+              f"θ̂1(0) = θ1 = {true1:g} (pinned); within {dev_first:.3g} of θ1 in the first "
+              f"second (change {change_first:.3g}), θ̂1 = {th1[k4]:.4g} at {t[k4]:.0f} s and "
+              f"{th1[-1]:.4g} at {t[-1]:.0f} s: a drift of {drift_late:+.3g} after 4 s; rule: "
+              "the loop stays bounded and the change after 4 s exceeds the first second's",
+              bool(bounded and abs(drift_late) > change_first),
+              {"change_first_second": change_first, "theta1_at_4s": float(th1[k4]),
+               "theta1_end": float(th1[-1]), "drift_after_4s": drift_late}),
+        Claim("6e", "Adding the discontinuous control term −K sgn(ŝ) to (28) makes the loop "
+              "escape (K = 15)",
+              f"with −K sgn(ŝ): {escape.status} at t = {escape.t_end:.3f} s; without: "
+              f"{smo.status} through {smo.t_end:.1f} s; rule: it diverges and the loop without "
+              "it does not", bool(escape.status == "diverged" and bounded),
+              {"t_end_with_term": escape.t_end, "status_with_term": escape.status}),
+        Claim("6f", "The SMO loop stays bounded for 20 s without the extra term",
+              f"{smo.status} through t = {smo.t_end:.2f} s, RMS e1 "
+              f"{_fmt(_m(smo)['rms_error'])} rad, max |τ| {np.abs(s['tau']).max():.3g} N·m; "
+              f"rule: status ok over the whole run ({smo.meta['duration']:g} s)",
+              bool(bounded and smo.t_end >= smo.meta["duration"] - 1e-9),
+              {"status": smo.status, "t_end": smo.t_end, "rms_error": _m(smo)["rms_error"]}),
     ]
+
+
+def _outcome(res) -> str:
+    if res.status == "ok":
+        return f"bounded through {res.t_end:.2f} s"
+    return f"{res.status} at {res.t_end:.3f} s"
+
+
+def switching_authority(res) -> dict[str, float]:
+    """The observer's switching authority ``λ2o + λ1o |W_ii|`` per joint at the first reference
+    switch (t = 4 s, or the last sample before it) beside the largest desired acceleration
+    there: when the authority is the smaller, q̂2 cannot follow the reference's jump in q̈_d."""
+    from ofsmc.robot import load_robot
+
+    s, meta = res.signals, res.meta
+    spec = meta["scenario"]["controller"]
+    t = s["t"]
+    k = min(int(np.searchsorted(t, 4.0)), t.size - 1)
+    robot = load_robot(meta["scenario"]["robot"], params=meta["params"])
+    model = robot.with_theta(s["theta_hat"][k], check=False)
+    lam = np.broadcast_to(np.asarray(spec["smo_lam"], dtype=float), (robot.nv,))
+    kfb = np.broadcast_to(np.asarray(spec["smo_k_feedback"], dtype=float), (robot.nv,))
+    q = s["q"][k]
+    vr = s["qd_d"][k] - lam * (q - s["q_d"][k])
+    W = -(model.mass_matrix(q) * lam + model.coriolis_matrix(q, vr) + np.diag(kfb))
+    smo = spec["smo"]
+    authority = smo["lambda2o"] + smo["lambda1o"] * np.abs(np.diag(W))
+    window = (t >= 3.9) & (t <= 4.3)
+    qdd = np.abs(s["qdd_d"][window]).max(axis=0) if window.any() else np.abs(s["qdd_d"][k])
+    return {"authority": authority.tolist(), "max_qdd_d": qdd.tolist(), "t": float(t[k])}
+
+
+def claim_printed(printed_w, printed_w_fine, no_v, no_v_fine, printed_v, printed_v_fine
+                  ) -> list[Claim]:
+    """6g–6i: what each printed reading of (27) does, at 1 ms and at 0.1 ms."""
+    auth = switching_authority(no_v)
+    rows = [
+        ("6g", "Read as printed, −W(ŝ − λ1o sgn ẽ) with v = −ψ sgn ẽ, the SMO loop stays "
+         "bounded", printed_w, printed_w_fine, ""),
+        ("6h", "Read as printed, −W(ŝ − λ1o sgn ẽ) without v (the first reading), the SMO loop "
+         "stays bounded", no_v, no_v_fine,
+         f"; at the first switch the observer's switching authority λ2o + λ1o|W_ii| = "
+         f"{_fmt(auth['authority'])} rad/s² vs the reference's |q̈_d| up to "
+         f"{_fmt(auth['max_qdd_d'])} rad/s²"),
+        ("6i", "Read with the printed v = +ψ sgn ẽ injected (pinned W), the SMO loop stays "
+         "bounded", printed_v, printed_v_fine, ""),
+    ]
+    out = []
+    for cid, text, coarse, fine, extra in rows:
+        ok = coarse.status == "ok" and fine.status == "ok"
+        out.append(Claim(
+            cid, text,
+            f"1 ms: {_outcome(coarse)} of {coarse.meta['duration']:g} s; 0.1 ms: "
+            f"{_outcome(fine)} of {fine.meta['duration']:g} s{extra}; rule: bounded at both "
+            "periods", bool(ok),
+            {"status_1ms": coarse.status, "t_end_1ms": coarse.t_end,
+             "status_01ms": fine.status, "t_end_01ms": fine.t_end,
+             **({"authority": auth} if cid == "6h" else {})}))
     return out
 
 
@@ -218,7 +285,9 @@ def evaluate_claims(runs: dict[str, Any]) -> list[Claim]:
     return [
         claim_1(r["fig1"]), claim_2(r["fig1"], r["fig3"]), claim_3(r["fig1"], r["fig4"]),
         claim_4(r["fig3"], r["fig5"]), claim_5a(r["fig6"], r["fig6-model-4"]),
-        claim_5b(r["fig6"], r["fig6-model-0"]), *claim_6(r["fig7"], r["smo-compensated"]),
+        claim_5b(r["fig6"], r["fig6-model-0"]), *claim_6(r["fig7"], r["smo-escape"]),
+        *claim_printed(r["smo-printed-w"], r["smo-printed-w-fine"], r["smo-printed-w-nov"],
+                       r["smo-printed-w-nov-fine"], r["smo-printed-v"], r["smo-printed-v-fine"]),
         claim_7(r["fig1"]), claim_8(r["eps-0.05"], r["eps-0.05-nolimit"], r["fig4"]),
     ]
 

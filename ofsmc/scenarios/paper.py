@@ -15,7 +15,7 @@ from ofsmc.observers import LinearObserverConfig, SlidingModeObserverConfig
 from ofsmc.scenarios.base import ReferenceSpec, Scenario
 from ofsmc.sim import NoiseConfig, SimConfig
 
-__all__ = ["FIGURES", "PAPER_NOISE", "PAPER_SCENARIOS"]
+__all__ = ["FIGURES", "PAPER_NOISE", "PAPER_SCENARIOS", "SMO_READINGS"]
 
 PAPER_NOISE = NoiseConfig(sigma_q=1e-3, sigma_tau=0.5)
 _GAINS = SMCGains(lam=5.0, k_feedback=125.0, k_switch=15.0, phi=0.7)
@@ -55,13 +55,47 @@ _FIG3 = _paper(
 
 _OBS6 = LinearObserverConfig(H1=20.0, H2=20.0, epsilon=0.1)
 _SMO = _paper(
-    "fig7", "SMO-based adaptive output feedback (27)–(28), no compensation term v",
+    "fig7", "SMO-ASMC (27)–(28), pinned reading: +W(ŝ − λ1o sgn ẽ), v = −ψ sgn ẽ, "
+    "reconstructed adaptation",
     ControllerSpec(name="smo-asmc", theta_hat=(1.0, 2.0), smo_k_feedback=(25.0, 30.0),
                    smo_lam=0.5, smo_eta=3.0, tau_max=300.0,
                    smo=SlidingModeObserverConfig(gamma1o=2.0, lambda1o=0.1, lambda2o=5.0,
                                                  alpha1=2.0, alpha2=2.0, alpha3=1.0,
-                                                 compensation=False)),
+                                                 compensation="oppose", model_sign=1.0)),
     theta_true=(1.0, 2.0))
+
+
+def _smo_variant(name: str, description: str, *, dt: float = 1e-3, duration: float = 20.0,
+                 switch: float = 0.0, **smo) -> Scenario:
+    spec = replace(_SMO.controller, smo_switch=switch,
+                   smo=replace(_SMO.controller.smo, **smo))
+    return replace(_SMO, name=name, description=description, controller=spec,
+                   sim=replace(_SMO.sim, dt=dt, duration=duration))
+
+
+#: the SMO experiment's readings: the pinned one with the escape term, and the printed ones
+#: (SPEC §2, §6), each at 1 ms and at 0.1 ms (10 s: the fine runs are 10× the samples)
+SMO_READINGS = {
+    "smo-escape": ("pinned reading with −K sgn(ŝ), K = 15, added to (28) (claim 6e)",
+                   {"switch": 15.0}),
+    "smo-printed-w": ("printed −W(ŝ − λ1o sgn ẽ) with v = −ψ sgn ẽ",
+                      {"model_sign": -1.0}),
+    "smo-printed-w-nov": ("printed −W(ŝ − λ1o sgn ẽ) without v (the first reading of 0.1)",
+                          {"model_sign": -1.0, "compensation": "off"}),
+    "smo-printed-v": ("pinned W with the printed v = +ψ sgn ẽ injected",
+                      {"compensation": "printed"}),
+}
+
+
+def _smo_scenarios() -> dict[str, Scenario]:
+    out = {}
+    for name, (text, kw) in SMO_READINGS.items():
+        out[name] = _smo_variant(name, f"SMO-ASMC, {text}, 1 ms", **kw)
+        if name != "smo-escape":
+            out[f"{name}-fine"] = _smo_variant(f"{name}-fine", f"SMO-ASMC, {text}, 0.1 ms, 10 s",
+                                               dt=1e-4, duration=10.0, **kw)
+    return out
+
 
 PAPER_SCENARIOS: dict[str, Scenario] = {
     "fig1": _paper("fig1", "ASMC, true velocity, no noise, θ̂(0) = (0, 0)", _asmc()),
@@ -79,11 +113,9 @@ PAPER_SCENARIOS: dict[str, Scenario] = {
                            "θ̂_obs = θ", _aofbsmc(observer=_OBS6, observer_model="model",
                                                 theta_observer=(10.0, 10.0))),
     **{f"fig{k}": replace(_SMO, name=f"fig{k}") for k in range(7, 12)},
-    "smo-compensated": replace(
-        _SMO, name="smo-compensated",
-        description="SMO-ASMC with the discontinuous compensation v injected",
-        controller=replace(_SMO.controller,
-                           smo=replace(_SMO.controller.smo, compensation=True))),
+    "smo-fine": replace(_SMO, name="smo-fine", description="SMO-ASMC, pinned reading, 0.1 ms, "
+                        "10 s", sim=replace(_SMO.sim, dt=1e-4, duration=10.0)),
+    **_smo_scenarios(),
     "eps-0.05": _paper("eps-0.05", "AOFBSMC with the paper's ε = 0.05, τ_max = 300 N·m",
                        _aofbsmc(observer=replace(_OBS, epsilon=0.05))),
     "eps-0.05-nolimit": _paper(

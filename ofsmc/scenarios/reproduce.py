@@ -26,7 +26,7 @@ def run_paper_scenarios(*, duration: float | None = None,
     for name in CLAIM_RUNS:
         scn = PAPER_SCENARIOS[name]
         if duration is not None:
-            scn = replace(scn, sim=replace(scn.sim, duration=duration))
+            scn = replace(scn, sim=replace(scn.sim, duration=min(duration, scn.sim.duration)))
         t0 = time.perf_counter()
         runs[name] = run_scenario(scn)
         if report is not None:
