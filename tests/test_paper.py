@@ -120,7 +120,9 @@ def test_claim_6_printed_readings(runs, claims) -> None:
     assert w_fine.t_end > w.t_end  # the finer period carries the printed W further
     auth = claims["6h"].numbers["authority"]
     assert min(auth["authority"]) < max(auth["max_qdd_d"])
-    assert v_fine.status == "diverged"
+    assert v_fine.status == "diverged" and v_fine.t_end < 4.0
+    # without v the printed W escapes at the first switch at 0.1 ms too: not a rounding effect
+    assert nov_fine.status == "diverged" and 4.0 < nov_fine.t_end < 5.0
     assert not (claims["6g"].holds or claims["6h"].holds or claims["6i"].holds)
 
 

@@ -133,7 +133,7 @@ def test_adaptation_uses_the_papers_reconstruction(reconstruct) -> None:
 
 def test_controller_torque_and_the_escape_term() -> None:
     for K in (0.0, 15.0):
-        ctl, q, q1, q2, theta0, tau = _one_step(SlidingModeObserverConfig(), switching_gain=K)
+        ctl, q, _, q2, theta0, _ = _one_step(SlidingModeObserverConfig(), switching_gain=K)
         qd, qd_d, qdd_d = ctl.reference(0.0)
         s_hat = (q2 - qd_d) + LAM * (q - qd)
         vr = qd_d - LAM * (q - qd)
