@@ -433,6 +433,17 @@ def test_bad_urdf_values_are_refused(old, new, pattern, tmp_path: Path):
         ofsmc.load_robot(_urdf(tmp_path, _first(TWO_LINK, old, new)))
 
 
+def test_zero_range_means_no_range_given(tmp_path: Path, caplog):
+    """lower = upper = 0 is urdfdom's default, written by CAD exporters (example-robot-data's
+    double pendulum): no range, not a joint that cannot move."""
+    text = _first(TWO_LINK, 'lower="-3.14159265359" upper="3.14159265359"', 'lower="0" upper="0"')
+    with caplog.at_level("INFO", logger="ofsmc"):
+        robot = ofsmc.load_robot(_urdf(tmp_path, text))
+    assert robot.position_lower[0] == -np.inf and robot.position_upper[0] == np.inf
+    assert "lower = upper = 0 read as 'no range given'" in caplog.text
+    assert ofsmc.load_robot("double_pendulum").nv == 2
+
+
 def test_zero_effort_and_velocity_mean_no_limit(tmp_path: Path, caplog):
     text = _first(TWO_LINK, 'effort="300" velocity="20"', 'effort="0" velocity="0"')
     with caplog.at_level("INFO", logger="ofsmc"):
@@ -666,3 +677,14 @@ def test_ground_grid_sits_under_the_base():
     assert np.allclose(pts[:, 2], 0.0)
     assert pts[:, 0].min() < -0.2 and pts[:, 0].max() > 0.9
     assert pts[:, 1].min() < -0.6 and pts[:, 1].max() > 0.6
+
+
+@pytest.mark.parametrize("name", ofsmc.known_robots())
+def test_every_known_robot_loads_and_passes_the_identity(name, rng):
+    """A registry-wide invariant: the checks refuse no robot that ofsmc ships or names."""
+    robot = ofsmc.load_robot(name)
+    q = robot.random_configuration(rng)
+    v, vr, ar = rng.standard_normal((3, robot.nv))
+    tau = robot.mass_matrix(q) @ ar + robot.coriolis_matrix(q, v) @ vr + robot.gravity(q)
+    np.testing.assert_allclose(robot.regressor(q, v, vr, ar) @ robot.theta, tau,
+                               atol=1e-9 * max(1.0, np.abs(tau).max()))

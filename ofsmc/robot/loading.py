@@ -204,7 +204,8 @@ def _check_values(root, path) -> None:
       urdfdom drops a link's inertia with NaN in it and the model would be another robot;
     - a joint axis must not be ``0 0 0`` (no direction: M becomes singular);
     - a moving joint's ``lower`` must be below its ``upper`` (both given and equal: a joint that
-      cannot move; make it fixed);
+      cannot move; make it fixed), except ``lower = upper = 0``, urdfdom's default, which CAD
+      exporters write for "no range given" and which is read so (unlimited, logged);
     - ``effort`` and ``velocity`` must be ≥ 0. By URDF convention 0 means "not given" (urdfdom's
       default); ofsmc reads it as *no limit* and logs which joints have none.
     """
@@ -238,7 +239,10 @@ def _check_values(root, path) -> None:
             if lo_v > hi_v:
                 raise RobotModelError(f"{path}: {owner}: limit lower={lo} > upper={hi}; expected "
                                       "lower < upper")
-            if lo_v == hi_v:
+            if lo_v == hi_v == 0.0:  # urdfdom's default, what exporters write for "not given"
+                log.info("%s: %s: limit lower = upper = 0 read as 'no range given' (unlimited)",
+                         path, owner)
+            elif lo_v == hi_v:
                 raise RobotModelError(
                     f"{path}: {owner}: limit lower = upper = {lo}: the joint cannot move; make "
                     "it a fixed joint, lock it (--lock), or give its range")
