@@ -46,6 +46,10 @@ class ComputedTorqueController(Controller):
             self._kp, self._kd = broadcast_vector("kp", kp, nv), broadcast_vector("kd", kd, nv)
         self.name = "ct" if variant == "ct" else "pd+"
 
+    def gains_pd(self) -> tuple[FloatArray, FloatArray]:
+        """``(K_p, K_d)`` per joint (ω², 2ω for computed torque)."""
+        return self._kp.copy(), self._kd.copy()
+
     def _control(self, t: float, q_meas: FloatArray, q: FloatArray, v: FloatArray,
                  qd: FloatArray, qd_d: FloatArray, qdd_d: FloatArray) -> FloatArray:
         e1, e2 = q - qd, v - qd_d

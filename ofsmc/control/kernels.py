@@ -9,14 +9,17 @@ classes in :mod:`ofsmc.control.shared` as well as by the fused controller step.
 
 from __future__ import annotations
 
+import numpy as np
 from numba import njit
 
 __all__ = [
     "adaptation_step",
+    "adaptation_update",
     "clip_into",
     "projection_rate_into",
     "sat_into",
     "sliding_pre",
+    "smc_feedback",
     "smc_torque",
 ]
 
@@ -68,11 +71,21 @@ def adaptation_step(theta, Y, S, gamma, lo, hi, inv_delta, floor, ceil, dt, proj
     r"""One Euler step of :math:`\dot{\hat\theta} = \mathrm{Proj}(\hat\theta, -\Gamma Y^T S)`,
     kept in ``[floor, ceil]`` = ``[a − δ, b + δ]`` when ``project``."""
     nv, p = Y.shape
+    g = np.empty(p)
     for j in range(p):
-        g = 0.0
+        acc = 0.0
         for i in range(nv):
-            g += Y[i, j] * S[i]
-        psi = -gamma[j] * g
+            acc += Y[i, j] * S[i]
+        g[j] = acc
+    adaptation_update(theta, g, gamma, lo, hi, inv_delta, floor, ceil, dt, project, out)
+
+
+@njit(cache=True)
+def adaptation_update(theta, g, gamma, lo, hi, inv_delta, floor, ceil, dt, project, out):
+    r"""Eqs. (16)–(17) given :math:`g = Y^T S` (the compiled loop forms it without Y):
+    :math:`\hat\theta^+ = \hat\theta + \Delta t\,\mathrm{Proj}(\hat\theta, -\Gamma g)`."""
+    for j in range(theta.size):
+        psi = -gamma[j] * g[j]
         th = theta[j]
         if project:
             psi = _proj(th, psi, lo[j], hi[j], inv_delta[j])
@@ -110,4 +123,13 @@ def smc_torque(Y, theta, known, S, kfb, ksw, inv_phi, out):
         acc = known[i]
         for j in range(p):
             acc += Y[i, j] * theta[j]
-        out[i] = acc - kfb[i] * S[i] - ksw[i] * _sat(S[i] * inv_phi[i])
+        out[i] = acc
+    smc_feedback(out, S, kfb, ksw, inv_phi, out)
+
+
+@njit(cache=True)
+def smc_feedback(model_torque, S, kfb, ksw, inv_phi, out):
+    r"""Eq. (3)/(15) given the model torque :math:`Y\hat\theta + \text{known}`:
+    :math:`\tau = Y\hat\theta + \text{known} - \mathcal K S - K\,\mathrm{sat}(S/\phi)`."""
+    for i in range(S.size):
+        out[i] = model_torque[i] - kfb[i] * S[i] - ksw[i] * _sat(S[i] * inv_phi[i])

@@ -123,6 +123,10 @@ class GradientAdaptation:
             pr = projection
             self._box = (pr.lower, pr.upper, pr._inv_delta, pr._floor, pr._ceil, True)
 
+    def box(self) -> tuple:
+        """``(a, b, 1/δ, a − δ, b + δ, project)`` as the compiled law takes them."""
+        return self._box
+
     def step(self, theta: FloatArray, Y: FloatArray, S: FloatArray, dt: float) -> FloatArray:
         """One Euler step of the law (a new array; ``theta`` is not modified)."""
         lo, hi, inv_delta, floor, ceil, project = self._box

@@ -85,6 +85,10 @@ class LevantDifferentiator(Observer):
         self._z1 = np.zeros(nv)
         self._started = False
 
+    def gains(self) -> tuple[FloatArray, FloatArray, float, int]:
+        """``(λ0 L, λ1 √L, h, substeps)`` of the Euler update."""
+        return self._k0.copy(), self._k1.copy(), self._h, int(self.config.substeps)
+
     def _reset(self, q0: FloatArray, v0: FloatArray | None = None,
               ref: ReferenceSample | None = None) -> None:
         self._z0 = np.asarray(q0, dtype=float).copy()

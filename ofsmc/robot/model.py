@@ -349,6 +349,33 @@ class Robot:
         known = self._regressor_and_known(q, v, v_r, a_r)[1]
         return np.zeros(self.nv) if known is None else known
 
+    def compiled_tree(self):
+        """The kinematic tree as arrays for the compiled dynamics, checked against Pinocchio
+        at seeded random states on first use (cached).
+
+        Raises:
+            ofsmc.dynamics.TreeUnsupported: a joint type it does not know, or a mismatch.
+        """
+        cached = self.__dict__.get("_tree")
+        if cached is None:
+            from ofsmc.dynamics import compile_tree
+
+            try:
+                cached = compile_tree(self)
+                cached.check(self)
+            except Exception as err:  # remembered: the check is not repeated
+                self.__dict__["_tree"] = err
+                raise
+            self.__dict__["_tree"] = cached
+        if isinstance(cached, Exception):
+            raise cached
+        return cached
+
+    def known_armature(self) -> FloatArray | None:
+        """Armature [kg·m²] per joint that no θ entry carries (``None`` when none): it is part
+        of the known torque ``I_a a_r``."""
+        return None if self._armature_known is None else self._armature_known.copy()
+
     def regressor_and_known(
         self, q: ArrayLike, v: ArrayLike, v_r: ArrayLike, a_r: ArrayLike
     ) -> tuple[FloatArray, FloatArray]:

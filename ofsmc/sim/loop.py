@@ -26,7 +26,7 @@ from ofsmc.sim.kernels import combine, minus_friction, stage
 from ofsmc.sim.result import Result
 from ofsmc.sim.sensors import NoiseConfig, Sensor
 
-__all__ = ["Plant", "SimConfig", "simulate"]
+__all__ = ["PATHS", "Plant", "SimConfig", "choose_path", "simulate"]
 
 log = logging.getLogger(__name__)
 
@@ -43,6 +43,10 @@ class SimConfig:
         max_position: ‖q‖ bound [rad]; max_velocity: ‖q̇‖ bound [rad/s]; beyond → diverged.
         max_log_bytes: the in-memory log a run may take [bytes] (default 4 GB); a longer run
             is refused before it starts, with the size it would need.
+        path: ``"pinocchio"`` (the controller's ``step`` and ``pin.aba`` each sample),
+            ``"compiled"`` (the fused loop of :mod:`ofsmc.sim.fused` on dynamics compiled from
+            the model; an error if the controller or robot is not supported) or ``"auto"``
+            (compiled where supported, else Pinocchio, with the reason logged).
     """
 
     duration: float = 20.0
@@ -55,8 +59,11 @@ class SimConfig:
     max_position: float = 1e3
     max_velocity: float = 1e4
     max_log_bytes: float = 4e9
+    path: str = "auto"
 
     def __post_init__(self) -> None:
+        if self.path not in PATHS:
+            raise ConfigError(f"path={self.path!r} must be one of {', '.join(PATHS)}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int | np.integer) \
                 or self.seed < 0:
             raise ConfigError(f"seed={self.seed!r} must be a whole number ≥ 0")
@@ -98,6 +105,21 @@ class Plant:
             friction = "viscous" in terms or "coulomb" in terms
         self._friction = bool(friction) and bool(
             np.any(self._damping != 0) or np.any(self._coulomb != 0))
+
+    @property
+    def damping(self) -> FloatArray:
+        """Viscous friction per joint [N·m·s/rad] (applied only when :attr:`friction`)."""
+        return self._damping.copy()
+
+    @property
+    def coulomb(self) -> FloatArray:
+        """Coulomb friction per joint [N·m] (applied only when :attr:`friction`)."""
+        return self._coulomb.copy()
+
+    @property
+    def friction(self) -> bool:
+        """Whether the plant applies its joint friction."""
+        return self._friction
 
     def accel(self, q: FloatArray, v: FloatArray, tau: FloatArray) -> FloatArray:
         qp = q if self._angles else self.robot._to_pin(q)
@@ -200,10 +222,18 @@ def simulate(plant_robot, controller: Controller, config: SimConfig | None = Non
     signals = controller.signals
     wall0 = time.perf_counter()
     k = 0
+    path = choose_path(cfg.path, plant_robot, controller)
+    wall_fused = 0.0
     errstate = np.errstate(over="ignore", invalid="ignore")  # divergence is a status, not noise
     errstate.__enter__()
     try:
-        for k in range(n):
+        if path == "compiled":
+            status, message, k_done, wall_fused = _run_compiled(
+                plant_robot, controller, cfg, sensor, q, v, logs, extra, progress)
+            n_loop = 0
+        else:
+            n_loop = n
+        for k in range(n_loop):
             t = k * dt
             q_meas = measure(k, q)
             tau = step(t, q_meas, v if needs_v else None)
@@ -234,7 +264,8 @@ def simulate(plant_robot, controller: Controller, config: SimConfig | None = Non
         status, k_done = "diverged", k
         message = f"the controller rejected the sample at t = {k * dt:.4f} s: {err}"
         log.warning("%s: %s", controller.name, message)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as err:
+        k = getattr(err, "k_done", k)
         status, k_done = "interrupted", k
         message = f"interrupted by the user at t = {k * dt:.4f} s"
         log.warning(message)
@@ -242,7 +273,7 @@ def simulate(plant_robot, controller: Controller, config: SimConfig | None = Non
         errstate.__exit__(None, None, None)
     # a second Ctrl-C (or SIGTERM) must not lose the log: finish it first
     with deferred_interrupts("finishing the run's log"):
-        wall = time.perf_counter() - wall0
+        wall = time.perf_counter() - wall0 if path != "compiled" else wall_fused
         if progress is not None and status != "interrupted":
             progress(n, n)
 
@@ -270,6 +301,7 @@ def simulate(plant_robot, controller: Controller, config: SimConfig | None = Non
             "tau_max": tau_max,
             "wall_time": wall,
             "real_time_factor": (max(k_done - 1, 0) * dt) / wall if wall > 0 else float("inf"),
+            "path": path,
             "versions": _versions(),
         }
         info.update(meta or {})
@@ -277,6 +309,87 @@ def simulate(plant_robot, controller: Controller, config: SimConfig | None = Non
         result = Result(signals=signals_out, meta=info, status=status, t_end=t_end,
                         message=message)
     return result
+
+
+PATHS = ("auto", "pinocchio", "compiled")
+
+
+def choose_path(path: str, plant_robot, controller) -> str:
+    """``"compiled"`` or ``"pinocchio"`` for a run (see :attr:`SimConfig.path`).
+
+    Raises:
+        ConfigError: ``path="compiled"`` for a controller or robot the fused loop cannot run.
+    """
+    if path == "pinocchio":
+        return path
+    from ofsmc.dynamics import TreeUnsupported
+    from ofsmc.sim.fused import fused_support
+
+    reason = fused_support(controller)
+    if not reason:
+        try:
+            plant_robot.compiled_tree()
+            controller.robot.compiled_tree()
+        except TreeUnsupported as err:
+            reason = f"the compiled dynamics: {err}"
+    if not reason:
+        return "compiled"
+    if path == "compiled":
+        raise ConfigError(f"path='compiled' cannot run this: {reason}")
+    log.info("%s runs on the Pinocchio path: %s", controller.name, reason)
+    return "pinocchio"
+
+
+def _run_compiled(plant_robot, controller, cfg, sensor, q, v, logs, extra, progress):
+    """The fused loop; fills ``logs`` and ``extra`` like the Pinocchio path does."""
+    from ofsmc.control.computed_torque import ComputedTorqueController
+    from ofsmc.sim.fused import plan_fused, timed_chunks
+
+    n, nv = cfg.samples, plant_robot.nv
+    plan = plan_fused(plant_robot, controller, cfg, sensor, q, v)
+    a = plan.arrays
+    extra["q_d"], extra["qd_d"], extra["qdd_d"] = a["QD"], a["QDD"], a["QDDD"]
+    has_obs = a["vel"] != 0
+    sliding = not isinstance(controller, ComputedTorqueController)
+    buffers = {"tau_cmd": np.empty((n, nv)), "tau": np.empty((n, nv)),
+               "S": np.empty((n, nv) if sliding else (0, nv)),
+               "theta_hat": np.empty((n, plan.p) if sliding else (0, plan.p)),
+               "q_hat": np.empty((n, nv) if has_obs else (0, nv)),
+               "v_hat": np.empty((n, nv) if has_obs else (0, nv))}
+    if has_obs:
+        extra["q_hat"], extra["v_hat"] = buffers["q_hat"], buffers["v_hat"]
+    if sliding:
+        extra["S"], extra["theta_hat"] = buffers["S"], buffers["theta_hat"]
+    extra["tau_cmd"], extra["tau"] = buffers["tau_cmd"], buffers["tau"]
+    all_logs = dict(logs)
+    all_logs.update(buffers)
+    status, message, k_done, wall = "ok", "", n, 0.0
+    try:
+        code, k_done, wall = timed_chunks(plan, all_logs, n, progress)
+    except KeyboardInterrupt as err:
+        k_done = getattr(err, "k_done", 0)
+        raise _Interrupted(k_done) from None
+    dt = cfg.dt
+    if code == 1:
+        status = "diverged"
+        message = (f"state left the bounds (‖q‖ ≤ {cfg.max_position:g} rad, ‖q̇‖ ≤ "
+                   f"{cfg.max_velocity:g} rad/s) or became non-finite after t = "
+                   f"{k_done * dt:.4f} s")
+        log.warning("%s: %s", controller.name, message)
+    elif code == 2:
+        status = "diverged"
+        message = (f"the controller rejected the sample at t = {k_done * dt:.4f} s: the "
+                   "measurement is beyond the plausible range or the torque or θ̂ is not finite")
+        log.warning("%s: %s", controller.name, message)
+    if sliding:
+        controller.theta_hat = a["state"]["theta"].copy()
+    return status, message, k_done, wall
+
+
+class _Interrupted(KeyboardInterrupt):
+    def __init__(self, k_done: int) -> None:
+        super().__init__(k_done)
+        self.k_done = k_done
 
 
 def log_bytes(samples: int, nv: int, p: int) -> int:

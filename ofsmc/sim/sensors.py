@@ -72,6 +72,11 @@ class Sensor:
         self._res = None if config.counts_per_rev is None else 2 * np.pi / config.counts_per_rev
         self._buffer: deque[FloatArray] = deque()
 
+    @property
+    def resolution(self) -> float | None:
+        """Encoder resolution [rad] (``None``: not quantized)."""
+        return self._res
+
     def measure(self, k: int, q: FloatArray) -> FloatArray:
         """The position the controller receives at sample ``k`` for true position ``q``."""
         y = q + self.w_q[k] if self.w_q is not None else q.copy()

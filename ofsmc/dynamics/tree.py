@@ -1,0 +1,707 @@
+r"""The kinematic tree of a loaded Pinocchio model as plain arrays, and the compiled (numba)
+rigid-body algorithms that run on them.
+
+Pinocchio stays the model and the reference: :func:`compile_tree` reads the joint placements,
+joint types and axes, and the 10 inertial parameters per body out of a ``pin.Model``, and
+:meth:`CompiledTree.check` compares every algorithm here with Pinocchio at seeded random states.
+The arrays are what the fused closed loop (:mod:`ofsmc.sim.fused`) runs on: no Python call, and
+no Pinocchio call, per step.
+
+Conventions (spatial algebra in each joint's frame, Featherstone's order): a motion is
+:math:`(\omega, v)` with v the velocity of the point at the frame's origin, a force
+:math:`(n, f)`. Joint i's frame is its parent's, moved by the placement :math:`(R_p, p)` and the
+joint's own motion (a rotation about its axis, or a translation along it). A body's parameters
+are Pinocchio's :math:`\pi = [m, mc_x, mc_y, mc_z, I_{xx}, I_{xy}, I_{yy}, I_{xz}, I_{yz},
+I_{zz}]` with the rotational inertia about the frame's origin; the body force is linear in π:
+
+.. math:: f_i = I(\pi_i) A_i + V_i \times^* I(\pi_i) V_i,
+
+so RNEA runs directly on π (the controller's estimate π̂ = π0 + P θ̂ as well as the truth), and
+
+- the Slotine–Li torque :math:`M a_r + C(q, v) v_r + g = 2\,\mathrm{RNEA}(q, (v+v_r)/\sqrt8,
+  a_r) - \mathrm{RNEA}(q, (v-v_r)/2, a_r)` (polarization of the symmetric Christoffel form,
+  SPEC §1): Y θ̂ without forming Y;
+- :math:`Y_{\text{full}}^T S` by the same two passes: :math:`S^T \tau = \sum_i \xi_i^T f_i`
+  with :math:`\xi_i` body i's velocity for joint rates S, and :math:`\xi^T f(\pi)` is linear in
+  π, so its gradient per body is :math:`G(\xi_i, A_i) + G(\xi_i \times V_i, V_i)` with
+  :math:`G(x, y) = \partial_\pi \langle x, I(\pi) y\rangle`: the adaptation's
+  :math:`Y^T S = P^T Y_{\text{full}}^T S` without forming Y either (Niemeyer & Slotine's
+  recursive form of the regressor product);
+- M(q) by unit-acceleration passes (n ≤ 7 joints), forward dynamics by the articulated-body
+  algorithm (what the loop runs, ~2.5 µs on Panda) and, independently, by a Cholesky solve of
+  :math:`M a = \tau - b(q, v)` (the two are checked against each other and Pinocchio).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from ofsmc._validation import FloatArray
+
+__all__ = ["CompiledTree", "TreeUnsupported", "compile_tree"]
+
+log = logging.getLogger(__name__)
+
+#: joint kinds of the compiled tree
+REVOLUTE, PRISMATIC = 0, 1
+_AXES = {"X": (1.0, 0.0, 0.0), "Y": (0.0, 1.0, 0.0), "Z": (0.0, 0.0, 1.0)}
+
+
+class TreeUnsupported(Exception):
+    """The model has a joint the compiled tree does not know (the reason says which)."""
+
+
+@dataclass(frozen=True)
+class CompiledTree:
+    """A fixed-base tree of 1-DoF joints as arrays (shapes with n = nv joints).
+
+    Attributes:
+        parent: ``(n,)`` parent joint index (−1 for the base).
+        kind: ``(n,)`` REVOLUTE (0) or PRISMATIC (1).
+        axis: ``(n, 3)`` unit joint axis in the joint frame.
+        rot, pos: ``(n, 3, 3)``, ``(n, 3)`` placement of each joint in its parent's frame.
+        pi: ``(10 n,)`` the model's inertial parameters (Pinocchio's order, about each origin).
+        gravity: ``(3,)`` [m/s²] in the base frame.
+        armature: ``(n,)`` rotor inertia added to M's diagonal (as crba and aba do).
+    """
+
+    parent: np.ndarray
+    kind: np.ndarray
+    axis: np.ndarray
+    rot: np.ndarray
+    pos: np.ndarray
+    pi: np.ndarray
+    gravity: np.ndarray
+    armature: np.ndarray
+
+    @property
+    def n(self) -> int:
+        return int(self.parent.size)
+
+    # ------------------------------------------------------------------ Python entry points
+
+    def rnea(self, q, v, a, pi=None, gravity: bool = True) -> FloatArray:
+        """``M a + C(q, v) v + g`` with parameters ``pi`` (default the model's)."""
+        out = np.empty(self.n)
+        g = self.gravity if gravity else np.zeros(3)
+        rnea(self.parent, self.kind, self.axis, self.rot, self.pos,
+             self.pi if pi is None else np.ascontiguousarray(pi, dtype=float), g,
+             np.ascontiguousarray(q, float), np.ascontiguousarray(v, float),
+             np.ascontiguousarray(a, float), out)
+        return out + self.armature * np.asarray(a, dtype=float)
+
+    def mass_matrix(self, q, pi=None) -> FloatArray:
+        M = np.empty((self.n, self.n))
+        mass_matrix(self.parent, self.kind, self.axis, self.rot, self.pos,
+                    self.pi if pi is None else np.ascontiguousarray(pi, dtype=float),
+                    self.armature, np.ascontiguousarray(q, float), M)
+        return M
+
+    def forward_dynamics(self, q, v, tau, pi=None) -> FloatArray:
+        """Joint accelerations by the articulated-body algorithm (what the fused loop runs)."""
+        out = np.empty(self.n)
+        aba(self.parent, self.kind, self.axis, self.rot, self.pos,
+            self.pi if pi is None else np.ascontiguousarray(pi, dtype=float),
+            self.gravity, self.armature, np.ascontiguousarray(q, float),
+            np.ascontiguousarray(v, float), np.ascontiguousarray(tau, float), out)
+        return out
+
+    def forward_dynamics_cholesky(self, q, v, tau, pi=None) -> FloatArray:
+        """Joint accelerations by a Cholesky solve of M a = τ − b (a second, independent way)."""
+        out = np.empty(self.n)
+        forward_dynamics(self.parent, self.kind, self.axis, self.rot, self.pos,
+                         self.pi if pi is None else np.ascontiguousarray(pi, dtype=float),
+                         self.gravity, self.armature, np.ascontiguousarray(q, float),
+                         np.ascontiguousarray(v, float), np.ascontiguousarray(tau, float), out)
+        return out
+
+    def slotine_li(self, q, v, vr, ar, pi=None) -> FloatArray:
+        """``M a_r + C(q, v) v_r + g`` (armature excluded: it is a joint term)."""
+        out = np.empty(self.n)
+        slotine_li(self.parent, self.kind, self.axis, self.rot, self.pos,
+                   self.pi if pi is None else np.ascontiguousarray(pi, dtype=float),
+                   self.gravity, np.ascontiguousarray(q, float), np.ascontiguousarray(v, float),
+                   np.ascontiguousarray(vr, float), np.ascontiguousarray(ar, float), out)
+        return out
+
+    def regressor_transpose(self, q, v, vr, ar, s) -> FloatArray:
+        """``Y_full(q, v, v_r, a_r)ᵀ s``, shape ``(10 n,)``."""
+        out = np.empty(10 * self.n)
+        regressor_transpose(self.parent, self.kind, self.axis, self.rot, self.pos, self.gravity,
+                            np.ascontiguousarray(q, float), np.ascontiguousarray(v, float),
+                            np.ascontiguousarray(vr, float), np.ascontiguousarray(ar, float),
+                            np.ascontiguousarray(s, float), out)
+        return out
+
+    # ------------------------------------------------------------------ the check at load
+
+    def check(self, robot, *, states: int = 8, seed: int = 0, rtol: float = 1e-10) -> None:
+        """Compare M, the bias, forward dynamics, the Slotine–Li torque and ``Y_fullᵀ s`` with
+        Pinocchio at ``states`` seeded random states.
+
+        Raises:
+            TreeUnsupported: naming the quantity and the relative error.
+        """
+        import pinocchio as pin
+
+        rng = np.random.default_rng(seed)
+        model, data = robot.model, robot.model.createData()
+        for _ in range(states):
+            q = robot.random_configuration(rng)
+            v, vr, ar, s = rng.standard_normal((4, self.n))
+            qp = robot.configuration(q)
+            M_pin = pin.crba(model, data, qp)
+            M_pin = np.triu(M_pin) + np.triu(M_pin, 1).T
+            b_pin = pin.rnea(model, data, qp, v, np.zeros(self.n))
+            tau = rng.standard_normal(self.n) * (1.0 + np.abs(b_pin))
+            Y = robot.full_regressor(q, v, vr, ar)
+            pairs = (
+                ("M", self.mass_matrix(q), M_pin),
+                ("bias", self.rnea(q, v, np.zeros(self.n)), b_pin),
+                ("forward dynamics", self.forward_dynamics(q, v, tau),
+                 pin.aba(model, data, qp, v, tau)),
+                ("Y θ", self.slotine_li(q, v, vr, ar), Y @ self.pi),
+                ("Yᵀ s", self.regressor_transpose(q, v, vr, ar, s), Y.T @ s),
+            )
+            for what, mine, ref in pairs:
+                err = float(np.max(np.abs(mine - ref)))
+                scale = max(1.0, float(np.max(np.abs(ref))))
+                if not err <= rtol * scale:
+                    raise TreeUnsupported(
+                        f"compiled {what} differs from Pinocchio's by {err:.3g} (relative "
+                        f"{err / scale:.3g} > {rtol:g})")
+
+
+def compile_tree(robot) -> CompiledTree:
+    """The arrays of ``robot``'s Pinocchio model.
+
+    Raises:
+        TreeUnsupported: a joint type other than revolute/continuous/prismatic (any axis), or
+            more than one degree of freedom per joint.
+    """
+    model = robot.model
+    n = model.njoints - 1
+    parent = np.empty(n, dtype=np.int64)
+    kind = np.empty(n, dtype=np.int64)
+    axis = np.zeros((n, 3))
+    rot = np.empty((n, 3, 3))
+    pos = np.empty((n, 3))
+    for j in range(1, model.njoints):
+        joint = model.joints[j]
+        name = joint.shortname()
+        if joint.nv != 1 or joint.idx_v != j - 1:
+            raise TreeUnsupported(f"joint {model.names[j]!r} ({name}) is not a 1-DoF joint in "
+                                  "order")
+        body = name.removeprefix("JointModel")
+        if body in ("RX", "RY", "RZ", "RUBX", "RUBY", "RUBZ"):
+            kind[j - 1], axis[j - 1] = REVOLUTE, _AXES[body[-1]]
+        elif body in ("PX", "PY", "PZ"):
+            kind[j - 1], axis[j - 1] = PRISMATIC, _AXES[body[-1]]
+        elif body in ("RevoluteUnaligned", "RevoluteUnboundedUnaligned"):
+            kind[j - 1], axis[j - 1] = REVOLUTE, np.asarray(joint.extract().axis, dtype=float)
+        elif body == "PrismaticUnaligned":
+            kind[j - 1], axis[j - 1] = PRISMATIC, np.asarray(joint.extract().axis, dtype=float)
+        else:
+            raise TreeUnsupported(f"joint {model.names[j]!r} is a {name}, which the compiled "
+                                  "tree does not know")
+        axis[j - 1] /= np.linalg.norm(axis[j - 1])
+        parent[j - 1] = int(model.parents[j]) - 1
+        placement = model.jointPlacements[j]
+        rot[j - 1] = placement.rotation
+        pos[j - 1] = placement.translation
+    pi = np.concatenate([model.inertias[j].toDynamicParameters() for j in range(1, n + 1)])
+    return CompiledTree(parent, kind, axis, rot, pos, pi,
+                        np.asarray(model.gravity.linear, dtype=float).copy(),
+                        np.asarray(model.armature, dtype=float).copy())
+
+
+# ---------------------------------------------------------------------- compiled algorithms
+
+@njit(cache=True, inline="always")
+def _cross(a0, a1, a2, b0, b1, b2):
+    return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+
+
+@njit(cache=True)
+def joint_transforms(parent, kind, axis, rot, pos, q, R, P):
+    """``R[i]``, ``P[i]``: orientation and origin of joint frame i in its parent's frame."""
+    n = parent.size
+    for i in range(n):
+        ax, ay, az = axis[i, 0], axis[i, 1], axis[i, 2]
+        if kind[i] == 0:  # rotation by q about the axis (Rodrigues)
+            c, s = math.cos(q[i]), math.sin(q[i])
+            t = 1.0 - c
+            J = np.empty((3, 3))
+            J[0, 0] = c + ax * ax * t
+            J[0, 1] = ax * ay * t - az * s
+            J[0, 2] = ax * az * t + ay * s
+            J[1, 0] = ay * ax * t + az * s
+            J[1, 1] = c + ay * ay * t
+            J[1, 2] = ay * az * t - ax * s
+            J[2, 0] = az * ax * t - ay * s
+            J[2, 1] = az * ay * t + ax * s
+            J[2, 2] = c + az * az * t
+            for r in range(3):
+                for k in range(3):
+                    R[i, r, k] = rot[i, r, 0] * J[0, k] + rot[i, r, 1] * J[1, k] + \
+                        rot[i, r, 2] * J[2, k]
+                P[i, r] = pos[i, r]
+        else:  # translation by q along the axis
+            for r in range(3):
+                for k in range(3):
+                    R[i, r, k] = rot[i, r, k]
+                P[i, r] = pos[i, r] + q[i] * (rot[i, r, 0] * ax + rot[i, r, 1] * ay
+                                              + rot[i, r, 2] * az)
+
+
+@njit(cache=True)
+def _forward(parent, kind, axis, R, P, w, a, g, V, A):
+    """Body velocities ``V[i] = (ω, v)`` and accelerations for joint rates w, accelerations a,
+    base acceleration (0, −g) (so that gravity enters as an acceleration)."""
+    n = parent.size
+    for i in range(n):
+        p = parent[i]
+        if p < 0:
+            w0 = w1 = w2 = 0.0
+            v0 = v1 = v2 = 0.0
+            aw0 = aw1 = aw2 = 0.0
+            al0, al1, al2 = -g[0], -g[1], -g[2]
+        else:
+            w0, w1, w2 = V[p, 0], V[p, 1], V[p, 2]
+            v0, v1, v2 = V[p, 3], V[p, 4], V[p, 5]
+            aw0, aw1, aw2 = A[p, 0], A[p, 1], A[p, 2]
+            al0, al1, al2 = A[p, 3], A[p, 4], A[p, 5]
+        # to the child frame: ω' = Rᵀω, v' = Rᵀ(v + ω × p)
+        c0, c1, c2 = _cross(w0, w1, w2, P[i, 0], P[i, 1], P[i, 2])
+        d0, d1, d2 = _cross(aw0, aw1, aw2, P[i, 0], P[i, 1], P[i, 2])
+        tv0, tv1, tv2 = v0 + c0, v1 + c1, v2 + c2
+        ta0, ta1, ta2 = al0 + d0, al1 + d1, al2 + d2
+        for k in range(3):
+            V[i, k] = R[i, 0, k] * w0 + R[i, 1, k] * w1 + R[i, 2, k] * w2
+            V[i, 3 + k] = R[i, 0, k] * tv0 + R[i, 1, k] * tv1 + R[i, 2, k] * tv2
+            A[i, k] = R[i, 0, k] * aw0 + R[i, 1, k] * aw1 + R[i, 2, k] * aw2
+            A[i, 3 + k] = R[i, 0, k] * ta0 + R[i, 1, k] * ta1 + R[i, 2, k] * ta2
+        # joint motion S·w and the velocity-product term V × (S w)
+        sx, sy, sz = axis[i, 0], axis[i, 1], axis[i, 2]
+        if kind[i] == 0:
+            s0, s1, s2, s3, s4, s5 = sx, sy, sz, 0.0, 0.0, 0.0
+        else:
+            s0, s1, s2, s3, s4, s5 = 0.0, 0.0, 0.0, sx, sy, sz
+        # A += V_parent_in_child × (S w) + S a, with V the body velocity before adding S w
+        m0, m1, m2 = s0 * w[i], s1 * w[i], s2 * w[i]
+        l0, l1, l2 = s3 * w[i], s4 * w[i], s5 * w[i]
+        x0, x1, x2 = _cross(V[i, 0], V[i, 1], V[i, 2], m0, m1, m2)
+        y0, y1, y2 = _cross(V[i, 0], V[i, 1], V[i, 2], l0, l1, l2)
+        z0, z1, z2 = _cross(V[i, 3], V[i, 4], V[i, 5], m0, m1, m2)
+        A[i, 0] += x0 + s0 * a[i]
+        A[i, 1] += x1 + s1 * a[i]
+        A[i, 2] += x2 + s2 * a[i]
+        A[i, 3] += y0 + z0 + s3 * a[i]
+        A[i, 4] += y1 + z1 + s4 * a[i]
+        A[i, 5] += y2 + z2 + s5 * a[i]
+        V[i, 0] += m0
+        V[i, 1] += m1
+        V[i, 2] += m2
+        V[i, 3] += l0
+        V[i, 4] += l1
+        V[i, 5] += l2
+
+
+@njit(cache=True, inline="always")
+def _inertia_times(pi, b, x0, x1, x2, y0, y1, y2):
+    """``I(π_b) (x, y)`` for motion (x = ω, y = v): (Ī x + h × y, m y − h × x)."""
+    o = 10 * b
+    m, hx, hy, hz = pi[o], pi[o + 1], pi[o + 2], pi[o + 3]
+    ixx, ixy, iyy, ixz, iyz, izz = pi[o + 4], pi[o + 5], pi[o + 6], pi[o + 7], pi[o + 8], \
+        pi[o + 9]
+    c0, c1, c2 = _cross(hx, hy, hz, y0, y1, y2)
+    d0, d1, d2 = _cross(hx, hy, hz, x0, x1, x2)
+    n0 = ixx * x0 + ixy * x1 + ixz * x2 + c0
+    n1 = ixy * x0 + iyy * x1 + iyz * x2 + c1
+    n2 = ixz * x0 + iyz * x1 + izz * x2 + c2
+    return n0, n1, n2, m * y0 - d0, m * y1 - d1, m * y2 - d2
+
+
+@njit(cache=True)
+def _backward(parent, kind, axis, R, P, pi, V, A, F, out):
+    """Body forces and joint torques of the forward pass's V, A."""
+    n = parent.size
+    for i in range(n):
+        n0, n1, n2, f0, f1, f2 = _inertia_times(pi, i, A[i, 0], A[i, 1], A[i, 2], A[i, 3],
+                                                A[i, 4], A[i, 5])
+        h0, h1, h2, k0, k1, k2 = _inertia_times(pi, i, V[i, 0], V[i, 1], V[i, 2], V[i, 3],
+                                                V[i, 4], V[i, 5])
+        # V ×* (h, k) = (ω × h + v × k, ω × k)
+        a0, a1, a2 = _cross(V[i, 0], V[i, 1], V[i, 2], h0, h1, h2)
+        b0, b1, b2 = _cross(V[i, 3], V[i, 4], V[i, 5], k0, k1, k2)
+        e0, e1, e2 = _cross(V[i, 0], V[i, 1], V[i, 2], k0, k1, k2)
+        F[i, 0] = n0 + a0 + b0
+        F[i, 1] = n1 + a1 + b1
+        F[i, 2] = n2 + a2 + b2
+        F[i, 3] = f0 + e0
+        F[i, 4] = f1 + e1
+        F[i, 5] = f2 + e2
+    for i in range(n - 1, -1, -1):
+        if kind[i] == 0:
+            out[i] = axis[i, 0] * F[i, 0] + axis[i, 1] * F[i, 1] + axis[i, 2] * F[i, 2]
+        else:
+            out[i] = axis[i, 0] * F[i, 3] + axis[i, 1] * F[i, 4] + axis[i, 2] * F[i, 5]
+        p = parent[i]
+        if p >= 0:  # to the parent frame: f' = R f, n' = R n + p × (R f)
+            rf0 = R[i, 0, 0] * F[i, 3] + R[i, 0, 1] * F[i, 4] + R[i, 0, 2] * F[i, 5]
+            rf1 = R[i, 1, 0] * F[i, 3] + R[i, 1, 1] * F[i, 4] + R[i, 1, 2] * F[i, 5]
+            rf2 = R[i, 2, 0] * F[i, 3] + R[i, 2, 1] * F[i, 4] + R[i, 2, 2] * F[i, 5]
+            rn0 = R[i, 0, 0] * F[i, 0] + R[i, 0, 1] * F[i, 1] + R[i, 0, 2] * F[i, 2]
+            rn1 = R[i, 1, 0] * F[i, 0] + R[i, 1, 1] * F[i, 1] + R[i, 1, 2] * F[i, 2]
+            rn2 = R[i, 2, 0] * F[i, 0] + R[i, 2, 1] * F[i, 1] + R[i, 2, 2] * F[i, 2]
+            c0, c1, c2 = _cross(P[i, 0], P[i, 1], P[i, 2], rf0, rf1, rf2)
+            F[p, 0] += rn0 + c0
+            F[p, 1] += rn1 + c1
+            F[p, 2] += rn2 + c2
+            F[p, 3] += rf0
+            F[p, 4] += rf1
+            F[p, 5] += rf2
+
+
+@njit(cache=True)
+def rnea(parent, kind, axis, rot, pos, pi, g, q, w, a, out):
+    """``out = M(q) a + C(q, w) w + g(q)`` with parameters π (armature not included)."""
+    n = parent.size
+    R, P = np.empty((n, 3, 3)), np.empty((n, 3))
+    V, A, F = np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6))
+    joint_transforms(parent, kind, axis, rot, pos, q, R, P)
+    _forward(parent, kind, axis, R, P, w, a, g, V, A)
+    _backward(parent, kind, axis, R, P, pi, V, A, F, out)
+
+
+@njit(cache=True)
+def rnea_kin(parent, kind, axis, R, P, pi, g, w, a, out):
+    """RNEA on precomputed joint transforms (armature not included)."""
+    n = parent.size
+    V, A, F = np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6))
+    _forward(parent, kind, axis, R, P, w, a, g, V, A)
+    _backward(parent, kind, axis, R, P, pi, V, A, F, out)
+
+
+@njit(cache=True)
+def slotine_li_kin(parent, kind, axis, R, P, pi, g, v, vr, ar, out):
+    r"""``M a_r + C(q, v) v_r + g`` on precomputed joint transforms: two RNEA passes,
+    :math:`2\,\mathrm{RNEA}((v+v_r)/\sqrt8, a_r) - \mathrm{RNEA}((v-v_r)/2, a_r)`."""
+    n = parent.size
+    V, A, F = np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6))
+    w = np.empty(n)
+    t1 = np.empty(n)
+    k = 1.0 / math.sqrt(8.0)
+    for i in range(n):
+        w[i] = (v[i] + vr[i]) * k
+    _forward(parent, kind, axis, R, P, w, ar, g, V, A)
+    _backward(parent, kind, axis, R, P, pi, V, A, F, t1)
+    for i in range(n):
+        w[i] = 0.5 * (v[i] - vr[i])
+    _forward(parent, kind, axis, R, P, w, ar, g, V, A)
+    _backward(parent, kind, axis, R, P, pi, V, A, F, out)
+    for i in range(n):
+        out[i] = 2.0 * t1[i] - out[i]
+
+
+@njit(cache=True)
+def slotine_li(parent, kind, axis, rot, pos, pi, g, q, v, vr, ar, out):
+    n = parent.size
+    R, P = np.empty((n, 3, 3)), np.empty((n, 3))
+    joint_transforms(parent, kind, axis, rot, pos, q, R, P)
+    slotine_li_kin(parent, kind, axis, R, P, pi, g, v, vr, ar, out)
+
+
+@njit(cache=True, inline="always")
+def _grad_add(out, b, c, x0, x1, x2, y0, y1, y2, ya0, ya1, ya2, yl0, yl1, yl2):
+    """``out[10 b:] += c · ∂/∂π ⟨(x, y), I(π) (ya, yl)⟩`` for motions (x = ω, y = v)."""
+    o = 10 * b
+    out[o] += c * (y0 * yl0 + y1 * yl1 + y2 * yl2)
+    # h: yl × x − ya × y
+    p0, p1, p2 = _cross(yl0, yl1, yl2, x0, x1, x2)
+    r0, r1, r2 = _cross(ya0, ya1, ya2, y0, y1, y2)
+    out[o + 1] += c * (p0 - r0)
+    out[o + 2] += c * (p1 - r1)
+    out[o + 3] += c * (p2 - r2)
+    out[o + 4] += c * x0 * ya0
+    out[o + 5] += c * (x0 * ya1 + x1 * ya0)
+    out[o + 6] += c * x1 * ya1
+    out[o + 7] += c * (x0 * ya2 + x2 * ya0)
+    out[o + 8] += c * (x1 * ya2 + x2 * ya1)
+    out[o + 9] += c * x2 * ya2
+
+
+@njit(cache=True)
+def regressor_transpose_kin(parent, kind, axis, R, P, g, v, vr, ar, s, out):
+    r""":math:`Y_{\text{full}}(q, v, v_r, a_r)^T s` on precomputed joint transforms."""
+    n = parent.size
+    V, A, X = np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6))
+    zero = np.zeros(n)
+    nog = np.zeros(3)
+    _forward(parent, kind, axis, R, P, s, zero, nog, X, A)  # ξ: body velocities of rates s
+    for j in range(10 * n):
+        out[j] = 0.0
+    w = np.empty(n)
+    k = 1.0 / math.sqrt(8.0)
+    for rep in range(2):
+        c = 2.0 if rep == 0 else -1.0
+        for i in range(n):
+            w[i] = (v[i] + vr[i]) * k if rep == 0 else 0.5 * (v[i] - vr[i])
+        _forward(parent, kind, axis, R, P, w, ar, g, V, A)
+        for i in range(n):
+            x0, x1, x2, x3, x4, x5 = X[i, 0], X[i, 1], X[i, 2], X[i, 3], X[i, 4], X[i, 5]
+            _grad_add(out, i, c, x0, x1, x2, x3, x4, x5, A[i, 0], A[i, 1], A[i, 2], A[i, 3],
+                      A[i, 4], A[i, 5])
+            # ζ = ξ × V (motion cross): (ξω × Vω, ξω × Vv + ξv × Vω)
+            z0, z1, z2 = _cross(x0, x1, x2, V[i, 0], V[i, 1], V[i, 2])
+            u0, u1, u2 = _cross(x0, x1, x2, V[i, 3], V[i, 4], V[i, 5])
+            t0, t1_, t2 = _cross(x3, x4, x5, V[i, 0], V[i, 1], V[i, 2])
+            _grad_add(out, i, c, z0, z1, z2, u0 + t0, u1 + t1_, u2 + t2, V[i, 0], V[i, 1],
+                      V[i, 2], V[i, 3], V[i, 4], V[i, 5])
+
+
+@njit(cache=True)
+def regressor_transpose(parent, kind, axis, rot, pos, g, q, v, vr, ar, s, out):
+    n = parent.size
+    R, P = np.empty((n, 3, 3)), np.empty((n, 3))
+    joint_transforms(parent, kind, axis, rot, pos, q, R, P)
+    regressor_transpose_kin(parent, kind, axis, R, P, g, v, vr, ar, s, out)
+
+
+@njit(cache=True)
+def mass_matrix_kin(parent, kind, axis, R, P, pi, armature, M):
+    n = parent.size
+    V, A, F = np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6))
+    zero = np.zeros(n)
+    e = np.zeros(n)
+    col = np.empty(n)
+    nog = np.zeros(3)
+    for j in range(n):
+        e[j] = 1.0
+        _forward(parent, kind, axis, R, P, zero, e, nog, V, A)
+        _backward(parent, kind, axis, R, P, pi, V, A, F, col)
+        for i in range(n):
+            M[i, j] = col[i]
+        M[j, j] += armature[j]
+        e[j] = 0.0
+    for i in range(n):  # exact symmetry
+        for j in range(i + 1, n):
+            x = 0.5 * (M[i, j] + M[j, i])
+            M[i, j] = x
+            M[j, i] = x
+
+
+@njit(cache=True)
+def mass_matrix(parent, kind, axis, rot, pos, pi, armature, q, M):
+    n = parent.size
+    R, P = np.empty((n, 3, 3)), np.empty((n, 3))
+    joint_transforms(parent, kind, axis, rot, pos, q, R, P)
+    mass_matrix_kin(parent, kind, axis, R, P, pi, armature, M)
+
+
+@njit(cache=True)
+def cholesky_solve(M, b, out):
+    """``out = M⁻¹ b`` for symmetric positive definite M (in place on a copy)."""
+    n = b.size
+    L = np.zeros((n, n))
+    for i in range(n):
+        for j in range(i + 1):
+            acc = M[i, j]
+            for k in range(j):
+                acc -= L[i, k] * L[j, k]
+            if i == j:
+                L[i, i] = math.sqrt(acc) if acc > 0.0 else math.nan
+            else:
+                L[i, j] = acc / L[j, j]
+    y = np.empty(n)
+    for i in range(n):
+        acc = b[i]
+        for k in range(i):
+            acc -= L[i, k] * y[k]
+        y[i] = acc / L[i, i]
+    for i in range(n - 1, -1, -1):
+        acc = y[i]
+        for k in range(i + 1, n):
+            acc -= L[k, i] * out[k]
+        out[i] = acc / L[i, i]
+
+
+@njit(cache=True)
+def forward_dynamics_kin(parent, kind, axis, R, P, pi, g, armature, v, tau, out):
+    n = parent.size
+    M = np.empty((n, n))
+    mass_matrix_kin(parent, kind, axis, R, P, pi, armature, M)
+    V, A, F = np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6))
+    bias = np.empty(n)
+    _forward(parent, kind, axis, R, P, v, np.zeros(n), g, V, A)
+    _backward(parent, kind, axis, R, P, pi, V, A, F, bias)
+    rhs = np.empty(n)
+    for i in range(n):
+        rhs[i] = tau[i] - bias[i]
+    cholesky_solve(M, rhs, out)
+
+
+@njit(cache=True)
+def forward_dynamics(parent, kind, axis, rot, pos, pi, g, armature, q, v, tau, out):
+    n = parent.size
+    R, P = np.empty((n, 3, 3)), np.empty((n, 3))
+    joint_transforms(parent, kind, axis, rot, pos, q, R, P)
+    forward_dynamics_kin(parent, kind, axis, R, P, pi, g, armature, v, tau, out)
+
+
+@njit(cache=True)
+def _spatial_inertia(pi, b, out):
+    """6×6 inertia of body b in its frame, motion order (ω, v)."""
+    o = 10 * b
+    m, hx, hy, hz = pi[o], pi[o + 1], pi[o + 2], pi[o + 3]
+    out[0, 0], out[0, 1], out[0, 2] = pi[o + 4], pi[o + 5], pi[o + 7]
+    out[1, 0], out[1, 1], out[1, 2] = pi[o + 5], pi[o + 6], pi[o + 8]
+    out[2, 0], out[2, 1], out[2, 2] = pi[o + 7], pi[o + 8], pi[o + 9]
+    # [h]× in the (ω, v) block and its transpose below
+    out[0, 3], out[0, 4], out[0, 5] = 0.0, -hz, hy
+    out[1, 3], out[1, 4], out[1, 5] = hz, 0.0, -hx
+    out[2, 3], out[2, 4], out[2, 5] = -hy, hx, 0.0
+    out[3, 0], out[3, 1], out[3, 2] = 0.0, hz, -hy
+    out[4, 0], out[4, 1], out[4, 2] = -hz, 0.0, hx
+    out[5, 0], out[5, 1], out[5, 2] = hy, -hx, 0.0
+    for r in range(3):
+        for c in range(3):
+            out[3 + r, 3 + c] = m if r == c else 0.0
+
+
+@njit(cache=True)
+def _motion_transform(R, P, i, X):
+    """X (6×6) taking a parent-frame motion to joint i's frame: [[Rᵀ, 0], [−Rᵀ[p]×, Rᵀ]]."""
+    p0, p1, p2 = P[i, 0], P[i, 1], P[i, 2]
+    for r in range(3):
+        for c in range(3):
+            rt = R[i, c, r]
+            X[r, c] = rt
+            X[3 + r, 3 + c] = rt
+            X[r, 3 + c] = 0.0
+    # −Rᵀ [p]×: row r = −Σ_k Rᵀ[r, k] [p]×[k, c]
+    for r in range(3):
+        a0, a1, a2 = R[i, 0, r], R[i, 1, r], R[i, 2, r]
+        # [p]× = [[0, −p2, p1], [p2, 0, −p0], [−p1, p0, 0]]
+        X[3 + r, 0] = -(a1 * p2 - a2 * p1)
+        X[3 + r, 1] = -(-a0 * p2 + a2 * p0)
+        X[3 + r, 2] = -(a0 * p1 - a1 * p0)
+
+
+@njit(cache=True)
+def aba_kin(parent, kind, axis, R, P, pi, g, armature, v, tau, out):
+    r"""Forward dynamics :math:`\ddot q = M^{-1}(\tau - C\dot q - g)` by the articulated-body
+    algorithm (Featherstone), on precomputed joint transforms; armature on M's diagonal."""
+    n = parent.size
+    V, C, Pa, U = np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6))
+    IA, X = np.empty((n, 6, 6)), np.empty((n, 6, 6))
+    D, u = np.empty(n), np.empty(n)
+    Ia = np.empty((6, 6))
+    tmp = np.empty((6, 6))
+    pa = np.empty(6)
+    Acc = np.empty((n, 6))
+    for i in range(n):
+        _motion_transform(R, P, i, X[i])
+        p = parent[i]
+        for r in range(6):
+            acc = 0.0
+            if p >= 0:
+                for c in range(6):
+                    acc += X[i, r, c] * V[p, c]
+            V[i, r] = acc
+        # c = V × (S q̇) with V before adding S q̇; then V += S q̇
+        sx, sy, sz = axis[i, 0] * v[i], axis[i, 1] * v[i], axis[i, 2] * v[i]
+        if kind[i] == 0:
+            x0, x1, x2 = _cross(V[i, 0], V[i, 1], V[i, 2], sx, sy, sz)
+            z0, z1, z2 = _cross(V[i, 3], V[i, 4], V[i, 5], sx, sy, sz)
+            C[i, 0], C[i, 1], C[i, 2], C[i, 3], C[i, 4], C[i, 5] = x0, x1, x2, z0, z1, z2
+            V[i, 0] += sx
+            V[i, 1] += sy
+            V[i, 2] += sz
+        else:
+            y0, y1, y2 = _cross(V[i, 0], V[i, 1], V[i, 2], sx, sy, sz)
+            C[i, 0], C[i, 1], C[i, 2], C[i, 3], C[i, 4], C[i, 5] = 0.0, 0.0, 0.0, y0, y1, y2
+            V[i, 3] += sx
+            V[i, 4] += sy
+            V[i, 5] += sz
+        _spatial_inertia(pi, i, IA[i])
+        # p^A = V ×* (I V)
+        h0, h1, h2, k0, k1, k2 = _inertia_times(pi, i, V[i, 0], V[i, 1], V[i, 2], V[i, 3],
+                                                V[i, 4], V[i, 5])
+        a0, a1, a2 = _cross(V[i, 0], V[i, 1], V[i, 2], h0, h1, h2)
+        b0, b1, b2 = _cross(V[i, 3], V[i, 4], V[i, 5], k0, k1, k2)
+        e0, e1, e2 = _cross(V[i, 0], V[i, 1], V[i, 2], k0, k1, k2)
+        Pa[i, 0], Pa[i, 1], Pa[i, 2] = a0 + b0, a1 + b1, a2 + b2
+        Pa[i, 3], Pa[i, 4], Pa[i, 5] = e0, e1, e2
+    for i in range(n - 1, -1, -1):
+        off = 0 if kind[i] == 0 else 3
+        for r in range(6):
+            U[i, r] = IA[i, r, off] * axis[i, 0] + IA[i, r, off + 1] * axis[i, 1] + \
+                IA[i, r, off + 2] * axis[i, 2]
+        D[i] = U[i, off] * axis[i, 0] + U[i, off + 1] * axis[i, 1] + U[i, off + 2] * axis[i, 2] \
+            + armature[i]
+        u[i] = tau[i] - (Pa[i, off] * axis[i, 0] + Pa[i, off + 1] * axis[i, 1]
+                         + Pa[i, off + 2] * axis[i, 2])
+        p = parent[i]
+        if p < 0:
+            continue
+        inv = 1.0 / D[i]
+        for r in range(6):
+            for c in range(6):
+                Ia[r, c] = IA[i, r, c] - U[i, r] * U[i, c] * inv
+        for r in range(6):
+            acc = Pa[i, r] + U[i, r] * u[i] * inv
+            for c in range(6):
+                acc += Ia[r, c] * C[i, c]
+            pa[r] = acc
+        # IA_p += Xᵀ Ia X, pA_p += Xᵀ pa
+        for r in range(6):
+            for c in range(6):
+                acc = 0.0
+                for k in range(6):
+                    acc += Ia[r, k] * X[i, k, c]
+                tmp[r, c] = acc
+        for r in range(6):
+            for c in range(6):
+                acc = 0.0
+                for k in range(6):
+                    acc += X[i, k, r] * tmp[k, c]
+                IA[p, r, c] += acc
+            acc = 0.0
+            for k in range(6):
+                acc += X[i, k, r] * pa[k]
+            Pa[p, r] += acc
+    for i in range(n):
+        p = parent[i]
+        for r in range(6):
+            acc = C[i, r]
+            if p >= 0:
+                for c in range(6):
+                    acc += X[i, r, c] * Acc[p, c]
+            else:  # base acceleration (0, −g) seen from joint i's frame
+                if r >= 3:
+                    for c in range(3):
+                        acc += X[i, r, 3 + c] * (-g[c])
+            Acc[i, r] = acc
+        off = 0 if kind[i] == 0 else 3
+        ua = 0.0
+        for r in range(6):
+            ua += U[i, r] * Acc[i, r]
+        qdd = (u[i] - ua) / D[i]
+        out[i] = qdd
+        Acc[i, off] += axis[i, 0] * qdd
+        Acc[i, off + 1] += axis[i, 1] * qdd
+        Acc[i, off + 2] += axis[i, 2] * qdd
+
+
+@njit(cache=True)
+def aba(parent, kind, axis, rot, pos, pi, g, armature, q, v, tau, out):
+    n = parent.size
+    R, P = np.empty((n, 3, 3)), np.empty((n, 3))
+    joint_transforms(parent, kind, axis, rot, pos, q, R, P)
+    aba_kin(parent, kind, axis, R, P, pi, g, armature, v, tau, out)

@@ -1,0 +1,436 @@
+r"""The fused closed loop: the whole run in compiled code, on dynamics compiled from the loaded
+Pinocchio model (:mod:`ofsmc.dynamics.tree`).
+
+One compiled call runs a chunk of samples — sensor (the same seeded noise draws as the Pinocchio
+path, quantization, delay), velocity source (true, backward difference, Levant, the linear
+observer (9) exactly discretized), the law (SMC (3), ASMC (15)–(17), OFBSMC (8), AOFBSMC
+(21)–(22) or computed torque), torque saturation, RK4 plant with joint friction, logging and the
+divergence check — and Python only loops over chunks (about 1 % of the run each), so the progress
+bar and Ctrl-C still work. The laws are the same compiled functions the real-time
+:meth:`Controller.step <ofsmc.control.Controller.step>` runs (:mod:`ofsmc.control.kernels`,
+:mod:`ofsmc.observers.kernels`); only the dynamics differ (compiled RNEA instead of Pinocchio's
+calls), and they are checked against Pinocchio when the loop is built.
+
+Which controllers run here: :func:`fused_support` says, with the reason when not (the
+model-based observer (26) and the sliding-mode observer (27)–(28) stay on the Pinocchio path).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from ofsmc.control.kernels import adaptation_update, clip_into, sliding_pre, smc_feedback
+from ofsmc.dynamics import tree as T
+from ofsmc.observers.kernels import propagate_and_read
+from ofsmc.robot.params import COULOMB_VELOCITY
+
+__all__ = ["FusedPlan", "fused_support", "plan_fused", "run_fused"]
+
+#: velocity sources of the fused loop
+_VEL = {"true": 0, "difference": 1, "linear": 2, "levant": 3}
+#: joint terms of θ, in the loop's codes
+_TERMS = {"viscous": 0, "coulomb": 1, "armature": 2}
+
+
+def fused_support(controller) -> str:
+    """``""`` when the fused loop runs ``controller``, else the reason it does not."""
+    from ofsmc.control.computed_torque import ComputedTorqueController
+    from ofsmc.control.smc import SlidingModeController
+    from ofsmc.observers import (
+        BackwardDifference,
+        LevantDifferentiator,
+        LinearObserver,
+        ModelBasedObserver,
+    )
+
+    if isinstance(controller, ComputedTorqueController):
+        if controller.variant != "ct":
+            return "PD+ runs on the Pinocchio path"
+    elif not isinstance(controller, SlidingModeController):
+        return f"{controller.name} (the sliding-mode observer (27)–(28)) runs on the Pinocchio path"
+    obs = controller.observer
+    if isinstance(obs, ModelBasedObserver):
+        return "the model-based observer (26) runs on the Pinocchio path"
+    if obs is not None and not isinstance(obs, LinearObserver | BackwardDifference |
+                                          LevantDifferentiator):
+        return f"the velocity source {type(obs).__name__} runs on the Pinocchio path"
+    if isinstance(obs, LevantDifferentiator) and obs.config.substeps < 1:
+        return "Levant without substeps"
+    return ""
+
+
+@dataclass
+class FusedPlan:
+    """Everything the compiled loop needs, as arrays (built once per run)."""
+
+    arrays: dict
+    nv: int
+    p: int
+
+
+def plan_fused(plant_robot, controller, cfg, sensor, q0, v0) -> FusedPlan:
+    """Compile the trees and gather the controller's and plant's numbers.
+
+    Raises:
+        ofsmc.dynamics.TreeUnsupported: a joint the compiled tree does not know, or a mismatch
+            with Pinocchio at the check.
+    """
+    from ofsmc.control.computed_torque import ComputedTorqueController
+    from ofsmc.observers import BackwardDifference, LevantDifferentiator, LinearObserver
+
+    plant_tree = plant_robot.compiled_tree()
+    ctl_robot = controller.robot
+    ctl_tree = ctl_robot.compiled_tree()
+    nv = plant_robot.nv
+    f = np.float64
+    z = np.zeros(nv)
+    obs = controller.observer
+    a: dict = {}
+    a["parent"], a["kind"], a["axis"] = plant_tree.parent, plant_tree.kind, plant_tree.axis
+    a["rot"], a["pos"], a["g"] = plant_tree.rot, plant_tree.pos, plant_tree.gravity
+    a["plant_pi"], a["plant_arm"] = plant_tree.pi, plant_tree.armature
+    plant = _plant_friction(plant_robot)
+    a["damp"], a["coul"], a["fric"] = plant[0], plant[1], plant[2]
+    a["ctl_arm"] = ctl_tree.armature
+    is_ct = isinstance(controller, ComputedTorqueController)
+    a["law"] = 1 if is_ct else 0
+    if is_ct:
+        a["kp"], a["kd"] = controller.gains_pd()
+        a["ct_pi"] = ctl_tree.pi
+        par_P, pi0, theta, p_in = np.zeros((10 * nv, 1)), ctl_tree.pi, np.zeros(1), 1
+        terms = np.zeros(0, dtype=np.int64)
+        a["lam"] = a["kfb"] = a["ksw"] = a["inv_phi"] = z
+        adaptive = False
+        arm_known = z
+    else:
+        a["kp"] = a["kd"] = z
+        a["ct_pi"] = ctl_tree.pi
+        par = ctl_robot.parameterization
+        par_P, pi0 = np.ascontiguousarray(par.P, dtype=f), np.ascontiguousarray(par.pi0, f)
+        p_in = par.inertial_size
+        terms = np.array([_TERMS[t] for t in par.joint_terms], dtype=np.int64)
+        theta = np.ascontiguousarray(controller.theta_hat, dtype=f).copy()
+        gains = controller.gains.vectors(nv)
+        a["lam"], a["kfb"], a["ksw"] = gains[0], gains[1], gains[2]
+        a["inv_phi"] = 1.0 / gains[3]
+        adaptive = controller.adaptation is not None
+        known = ctl_robot.known_armature()
+        arm_known = z if known is None else known
+    a["P"], a["pi0"], a["p_in"], a["terms"], a["arm_known"] = par_P, pi0, p_in, terms, arm_known
+    p = theta.size
+    if adaptive:
+        lo, hi, inv_delta, floor, ceil, project = controller.adaptation.box()
+        a["gamma"] = controller.adaptation.gamma
+        a["lo"], a["hi"], a["inv_delta"], a["floor"], a["ceil"] = lo, hi, inv_delta, floor, ceil
+        a["project"] = bool(project)
+    else:
+        one = np.ones(p)
+        a["gamma"], a["lo"], a["hi"], a["inv_delta"] = one, -one, one, one
+        a["floor"], a["ceil"], a["project"] = -one, one, False
+    a["adaptive"] = adaptive
+    a["tau_max"] = controller.limit.tau_max
+    a["limit_on"] = controller.limit.active
+    a["output_feedback"] = bool(controller.output_feedback)
+    # velocity source
+    if obs is None:
+        a["vel"] = 0
+    elif isinstance(obs, BackwardDifference):
+        a["vel"] = 1
+    elif isinstance(obs, LinearObserver):
+        a["vel"] = 2
+    elif isinstance(obs, LevantDifferentiator):
+        a["vel"] = 3
+    a["Ad"] = obs.Ad if isinstance(obs, LinearObserver) else np.zeros((2 * nv, 2 * nv))
+    a["Bd"] = obs.Bd if isinstance(obs, LinearObserver) else np.zeros((2 * nv, nv))
+    a["Fd"] = np.zeros((2 * nv, nv))
+    if isinstance(obs, LevantDifferentiator):
+        k0, k1, h, sub = obs.gains()
+        a["lev_k0"], a["lev_k1"], a["lev_h"], a["lev_sub"] = k0, k1, h, sub
+    else:
+        a["lev_k0"] = a["lev_k1"] = z
+        a["lev_h"], a["lev_sub"] = 0.0, 0
+    # sensors: the same draws as the Pinocchio path's Sensor
+    n = cfg.samples
+    a["w_q"] = sensor.w_q if sensor.w_q is not None else np.zeros((0, nv))
+    a["w_tau"] = sensor.w_tau if sensor.w_tau is not None else np.zeros((0, nv))
+    res = sensor.resolution
+    a["res"] = 0.0 if res is None else float(res)
+    a["delay"] = int(cfg.noise.delay)
+    # the reference at every sample
+    t_log = np.arange(n) * cfg.dt
+    a["QD"], a["QDD"], a["QDDD"] = (np.ascontiguousarray(x) for x in
+                                    controller.reference.sample(t_log))
+    a["dt"], a["h"], a["substeps"] = cfg.dt, cfg.dt / cfg.substeps, int(cfg.substeps)
+    a["qmax2"], a["vmax2"] = cfg.max_position ** 2, cfg.max_velocity ** 2
+    a["max_meas"] = float(controller.max_position)
+    # state
+    st = {"q": q0.copy(), "v": v0.copy(), "theta": theta, "x": np.zeros(2 * nv),
+          "held": np.zeros(nv), "prev": np.zeros(nv), "z0": q0.copy(), "z1": np.zeros(nv),
+          "buf": np.zeros((a["delay"] + 1, nv)), "flags": np.zeros(4, dtype=np.int64)}
+    ref0 = (a["QD"][0], a["QDD"][0])
+    v_obs0 = ref0[1].copy() if cfg.v0 is None else v0.copy()
+    if a["vel"] == 2:
+        st["x"] = np.concatenate([q0 - ref0[0], v_obs0 - ref0[1]])
+    st["z1"] = v_obs0.copy()
+    st["vd0"] = v_obs0.copy()
+    a["state"] = st
+    return FusedPlan(a, nv, p)
+
+
+def _plant_friction(robot) -> tuple[np.ndarray, np.ndarray, bool]:
+    from ofsmc.sim.loop import Plant
+
+    plant = Plant(robot)
+    return plant.damping, plant.coulomb, plant.friction
+
+
+def run_fused(plan: FusedPlan, logs: dict, k0: int, k1: int) -> tuple[int, int]:
+    """Run samples ``[k0, k1)``; return ``(status, k_done)`` (status 0 ok, 1 state out of
+    bounds, 2 a rejected sample)."""
+    a, st = plan.arrays, plan.arrays["state"]
+    return _chunk(
+        k0, k1, a["parent"], a["kind"], a["axis"], a["rot"], a["pos"], a["g"], a["plant_pi"],
+        a["plant_arm"], a["damp"], a["coul"], a["fric"], a["ctl_arm"], a["law"], a["kp"],
+        a["kd"], a["ct_pi"], a["P"], a["pi0"], a["p_in"], a["terms"], a["arm_known"], a["lam"],
+        a["kfb"], a["ksw"], a["inv_phi"], a["adaptive"], a["gamma"], a["lo"], a["hi"],
+        a["inv_delta"], a["floor"], a["ceil"], a["project"], a["tau_max"], a["limit_on"],
+        a["output_feedback"], a["vel"], a["Ad"], a["Bd"], a["Fd"], a["lev_k0"], a["lev_k1"],
+        a["lev_h"], a["lev_sub"], a["w_q"], a["w_tau"], a["res"], a["delay"], a["QD"],
+        a["QDD"], a["QDDD"], a["dt"], a["h"], a["substeps"], a["qmax2"], a["vmax2"],
+        a["max_meas"], st["q"], st["v"], st["theta"], st["x"], st["held"], st["prev"],
+        st["z0"], st["z1"], st["buf"], st["flags"], st["vd0"], logs["q"], logs["v"],
+        logs["q_meas"], logs["tau_applied"], logs["tau_cmd"], logs["tau"], logs["S"],
+        logs["theta_hat"], logs["q_hat"], logs["v_hat"])
+
+
+def timed_chunks(plan: FusedPlan, logs: dict, n: int, progress=None):
+    """Run the whole loop in chunks; returns ``(status, k_done, wall)``, or raises
+    ``KeyboardInterrupt`` with ``.k_done`` set (the samples before it are logged)."""
+    every = max(1, n // 100)
+    status, k = run_fused(plan, logs, 0, min(1, n))  # the first call may compile or load
+    wall0 = time.perf_counter()
+    k_done = k
+    try:
+        while status == 0 and k_done < n:
+            status, k_done = run_fused(plan, logs, k_done, min(n, k_done + every))
+            if progress is not None:
+                progress(k_done, n)
+    except KeyboardInterrupt as err:
+        err.k_done = k_done  # type: ignore[attr-defined]
+        raise
+    return status, k_done, time.perf_counter() - wall0
+
+
+@njit(cache=True)
+def _accel(parent, kind, axis, rot, pos, g, pi, arm, damp, coul, fric, q, v, tau, out):
+    n = q.size
+    net = np.empty(n)
+    for i in range(n):
+        net[i] = tau[i]
+        if fric:
+            net[i] -= damp[i] * v[i] + coul[i] * math.tanh(v[i] / COULOMB_VELOCITY)
+    T.aba(parent, kind, axis, rot, pos, pi, g, arm, q, v, net, out)
+
+
+@njit(cache=True)
+def _chunk(k0, k1, parent, kind, axis, rot, pos, g, plant_pi, plant_arm, damp, coul, fric,
+           ctl_arm, law, kp, kd, ct_pi, P, pi0, p_in, terms, arm_known, lam, kfb, ksw, inv_phi,
+           adaptive, gamma, lo, hi, inv_delta, floor, ceil, project, tau_max, limit_on,
+           output_feedback, vel, Ad, Bd, Fd, lev_k0, lev_k1, lev_h, lev_sub, w_q, w_tau, res,
+           delay, QD, QDD, QDDD, dt, h, substeps, qmax2, vmax2, max_meas, q, v, theta, x, held,
+           prev, z0, z1, buf, flags, vd0, L_q, L_v, L_qm, L_ta, L_tcmd, L_tau, L_S, L_th, L_qh,
+           L_vh):
+    n = q.size
+    p = theta.size
+    nterm = terms.size
+    R, Pm = np.empty((n, 3, 3)), np.empty((n, 3))
+    qm, qh, vh, S, vr, ar, w1, w2 = (np.empty(n), np.empty(n), np.empty(n), np.empty(n),
+                                     np.empty(n), np.empty(n), np.empty(n), np.empty(n))
+    model_tau, tau_cmd, tau, ta = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    pi_hat = np.empty(pi0.size)
+    gfull = np.empty(pi0.size)
+    grad = np.empty(p)
+    new_theta = np.empty(p)
+    x_out, e1 = np.empty(2 * n), np.empty(n)
+    qs, vs = np.empty(n), np.empty(n)
+    a1, a2, a3, a4 = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    q2, v2, q3, v3, q4, v4 = (np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n),
+                              np.empty(n))
+    zero = np.zeros(n)
+    for k in range(k0, k1):
+        qd, qd_d, qdd_d = QD[k], QDD[k], QDDD[k]
+        # -------------------------------------------------- sensor
+        for i in range(n):
+            y = q[i]
+            if w_q.shape[0] > 0:
+                y = y + w_q[k, i]
+            if res > 0.0:
+                y = np.round(y / res) * res
+            qm[i] = y
+        if delay > 0:  # ring buffer of the last delay + 1 samples; flags[0] = samples seen
+            slot = flags[0] % (delay + 1)
+            for i in range(n):
+                buf[slot, i] = qm[i]
+            seen = flags[0] + 1
+            flags[0] = seen
+            oldest = (seen - 1 - delay) if seen > delay else 0
+            oslot = oldest % (delay + 1)
+            for i in range(n):
+                qm[i] = buf[oslot, i]
+        bad = False
+        for i in range(n):
+            if not (abs(qm[i]) <= max_meas):
+                bad = True
+        if bad:
+            return 2, k
+        # -------------------------------------------------- velocity source
+        if vel == 0:
+            for i in range(n):
+                qh[i] = qm[i]
+                vh[i] = v[i]
+        elif vel == 1:  # backward difference
+            for i in range(n):
+                qh[i] = qm[i]
+                vh[i] = vd0[i] if flags[1] == 0 else (qm[i] - prev[i]) / dt
+                prev[i] = qm[i]
+            flags[1] = 1
+        elif vel == 2:  # linear observer (9), exact ZOH
+            propagate_and_read(x, Ad, Bd, held, Fd, zero, flags[1] == 1, False, qm, qd, qd_d,
+                               x_out, e1, qh, vh)
+            for i in range(2 * n):
+                x[i] = x_out[i]
+            for i in range(n):
+                held[i] = e1[i]
+            flags[1] = 1
+        else:  # Levant, Euler substeps against the held measurement
+            if flags[1] == 1:
+                for _ in range(lev_sub):
+                    for i in range(n):
+                        d = z0[i] - held[i]
+                        sg = 1.0 if d > 0 else (-1.0 if d < 0 else 0.0)
+                        nz0 = z0[i] + lev_h * (-lev_k1[i] * math.sqrt(abs(d)) * sg + z1[i])
+                        z1[i] = z1[i] - lev_h * lev_k0[i] * sg
+                        z0[i] = nz0
+            for i in range(n):
+                held[i] = qm[i]
+                qh[i] = z0[i]
+                vh[i] = z1[i]
+            flags[1] = 1
+        qu = qh if output_feedback else qm
+        # -------------------------------------------------- the law
+        T.joint_transforms(parent, kind, axis, rot, pos, qm, R, Pm)
+        if law == 0:
+            sliding_pre(qu, vh, qd, qd_d, qdd_d, lam, S, vr, ar, w1, w2)
+            for j in range(pi0.size):
+                acc = pi0[j]
+                for c in range(p_in):
+                    acc += P[j, c] * theta[c]
+                pi_hat[j] = acc
+            T.slotine_li_kin(parent, kind, axis, R, Pm, pi_hat, g, vh, vr, ar, model_tau)
+            for t_ in range(nterm):
+                for i in range(n):
+                    th = theta[p_in + t_ * n + i]
+                    if terms[t_] == 0:
+                        model_tau[i] += th * vh[i]
+                    elif terms[t_] == 1:
+                        model_tau[i] += th * math.tanh(vh[i] / COULOMB_VELOCITY)
+                    else:
+                        model_tau[i] += th * ar[i]
+            for i in range(n):
+                model_tau[i] += arm_known[i] * ar[i]
+            smc_feedback(model_tau, S, kfb, ksw, inv_phi, tau_cmd)
+            for c in range(p):
+                L_th[k, c] = theta[c]
+            for i in range(n):
+                L_S[k, i] = S[i]
+            if adaptive:
+                T.regressor_transpose_kin(parent, kind, axis, R, Pm, g, vh, vr, ar, S, gfull)
+                for c in range(p_in):
+                    acc = 0.0
+                    for j in range(pi0.size):
+                        acc += P[j, c] * gfull[j]
+                    grad[c] = acc
+                for t_ in range(nterm):
+                    for i in range(n):
+                        if terms[t_] == 0:
+                            xx = vh[i]
+                        elif terms[t_] == 1:
+                            xx = math.tanh(vh[i] / COULOMB_VELOCITY)
+                        else:
+                            xx = ar[i]
+                        grad[p_in + t_ * n + i] = xx * S[i]
+                adaptation_update(theta, grad, gamma, lo, hi, inv_delta, floor, ceil, dt,
+                                  project, new_theta)
+                for c in range(p):
+                    theta[c] = new_theta[c]
+        else:  # computed torque: M̂(q)(q̈_d − K_d e2 − K_p e1) + Ĉ(q, q̇)q̇ + ĝ
+            for i in range(n):
+                ar[i] = qdd_d[i] - kd[i] * (vh[i] - qd_d[i]) - kp[i] * (qu[i] - qd[i])
+            T.rnea_kin(parent, kind, axis, R, Pm, ct_pi, g, vh, ar, tau_cmd)
+            for i in range(n):
+                tau_cmd[i] += ctl_arm[i] * ar[i]
+        finite = True
+        for i in range(n):
+            if not math.isfinite(tau_cmd[i]):
+                finite = False
+        for c in range(p):
+            if not math.isfinite(theta[c]):
+                finite = False
+        if not finite:
+            return 2, k
+        if limit_on:
+            clip_into(tau_cmd, tau_max, tau)
+        else:
+            for i in range(n):
+                tau[i] = tau_cmd[i]
+        for i in range(n):
+            ta[i] = tau[i] + (w_tau[k, i] if w_tau.shape[0] > 0 else 0.0)
+            L_q[k, i] = q[i]
+            L_v[k, i] = v[i]
+            L_qm[k, i] = qm[i]
+            L_ta[k, i] = ta[i]
+            L_tcmd[k, i] = tau_cmd[i]
+            L_tau[k, i] = tau[i]
+            if vel != 0:
+                L_qh[k, i] = qh[i]
+                L_vh[k, i] = vh[i]
+        # -------------------------------------------------- plant: RK4 substeps
+        for _ in range(substeps):
+            hh = 0.5 * h
+            _accel(parent, kind, axis, rot, pos, g, plant_pi, plant_arm, damp, coul, fric, q,
+                   v, ta, a1)
+            for i in range(n):
+                q2[i] = q[i] + hh * v[i]
+                v2[i] = v[i] + hh * a1[i]
+            _accel(parent, kind, axis, rot, pos, g, plant_pi, plant_arm, damp, coul, fric, q2,
+                   v2, ta, a2)
+            for i in range(n):
+                q3[i] = q[i] + hh * v2[i]
+                v3[i] = v[i] + hh * a2[i]
+            _accel(parent, kind, axis, rot, pos, g, plant_pi, plant_arm, damp, coul, fric, q3,
+                   v3, ta, a3)
+            for i in range(n):
+                q4[i] = q[i] + h * v3[i]
+                v4[i] = v[i] + h * a3[i]
+            _accel(parent, kind, axis, rot, pos, g, plant_pi, plant_arm, damp, coul, fric, q4,
+                   v4, ta, a4)
+            h6 = h / 6.0
+            for i in range(n):
+                qs[i] = q[i] + h6 * (v[i] + 2.0 * (v2[i] + v3[i]) + v4[i])
+                vs[i] = v[i] + h6 * (a1[i] + 2.0 * (a2[i] + a3[i]) + a4[i])
+            for i in range(n):
+                q[i] = qs[i]
+                v[i] = vs[i]
+        qq = 0.0
+        vv = 0.0
+        for i in range(n):
+            qq += q[i] * q[i]
+            vv += v[i] * v[i]
+        if not (qq <= qmax2 and vv <= vmax2):
+            return 1, k + 1
+    return 0, k1
