@@ -124,6 +124,13 @@ class FilteredSquareWave(Reference):
                          q, qd, qdd)
         return q, qd, qdd
 
+    def sample(self, times: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+        times = np.ascontiguousarray(times, dtype=float)
+        Q, QD, QDD = (np.empty((times.size, self.nv)) for _ in range(3))
+        _filtered_square_many(times, self.omega_n, 0.5 * self.period, self._amp, self._off,
+                              Q, QD, QDD)
+        return Q, QD, QDD
+
 
 @njit(cache=True)
 def _filtered_square(t, w, half, amp, off, q, qd, qdd):
@@ -134,8 +141,10 @@ def _filtered_square(t, w, half, amp, off, q, qd, qdd):
     pos = level
     vel = 0.0
     acc = 0.0
-    # Only jumps with ωτ < 745 contribute anything representable; older ones are exactly 0.
-    first = max(0, n_jumps - 1 - int(745.0 / (w * half)) - 1)
+    # Only jumps with ωτ < 60 contribute anything representable next to the O(1) terms
+    # ((1 + ωτ) e^{−ωτ} < 1e-24 beyond); older ones are dropped (the cost of a sample is then
+    # a handful of exponentials, however long the run).
+    first = max(0, n_jumps - 1 - int(60.0 / (w * half)) - 1)
     for k in range(first, n_jumps):
         du = 1.0 if k == 0 else (-2.0 if k % 2 == 1 else 2.0)
         tau = t - k * half
@@ -147,6 +156,13 @@ def _filtered_square(t, w, half, amp, off, q, qd, qdd):
         q[i] = off[i] + amp[i] * pos
         qd[i] = amp[i] * vel
         qdd[i] = amp[i] * acc
+
+
+@njit(cache=True)
+def _filtered_square_many(times, w, half, amp, off, Q, QD, QDD):
+    """:func:`_filtered_square` at every time (the same arithmetic, row by row)."""
+    for k in range(times.size):
+        _filtered_square(times[k], w, half, amp, off, Q[k], QD[k], QDD[k])
 
 
 @dataclass(frozen=True)
@@ -174,6 +190,14 @@ class Sinusoid(Reference):
         _sinusoid(float(t), self._w, self.phase, self.offset, self.amplitude, self._aw,
                   self._neg_aww, q, qd, qdd)
         return q, qd, qdd
+
+    def sample(self, times: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+        times = np.ascontiguousarray(times, dtype=float)
+        Q, QD, QDD = (np.empty((times.size, self.nv)) for _ in range(3))
+        for k in range(times.size):  # the kernel fills row k
+            _sinusoid(times[k], self._w, self.phase, self.offset, self.amplitude, self._aw,
+                      self._neg_aww, Q[k], QD[k], QDD[k])
+        return Q, QD, QDD
 
 
 @njit(cache=True)

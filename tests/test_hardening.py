@@ -192,6 +192,18 @@ def test_observer_update_before_reset_and_bad_samples(cls):
 
 # ------------------------------------------------------------------ 3. interruptions
 
+@pytest.fixture(scope="module")
+def warm_kernels(tmp_path_factory) -> None:
+    """Compile (or load) the numba kernels once, so that a signal sent a few seconds after a
+    command starts reaches its simulation loop, not the first compilation."""
+    out = tmp_path_factory.mktemp("warm")
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
+    for args in (["run", "--duration", "0.01"], ["run", "--controller", "asmc", "--duration",
+                                                 "0.01"]):
+        subprocess.run([sys.executable, "-m", "ofsmc", *args, "--out", str(out / "w.npz")],
+                       check=True, capture_output=True, env=env, timeout=600)
+
+
 def _spawn(args: list[str], cwd: Path) -> subprocess.Popen:
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1", PYTHONUNBUFFERED="1")
     return subprocess.Popen([sys.executable, "-m", "ofsmc", *args], cwd=cwd, env=env,
@@ -214,7 +226,7 @@ def _started(proc: subprocess.Popen, seconds: float = 4.0) -> None:
 @pytest.mark.parametrize(("signals", "code"), [((signal.SIGINT,), 130),
                                                ((signal.SIGINT, signal.SIGINT), 130),
                                                ((signal.SIGTERM,), 143)])
-def test_interrupted_run_is_saved_as_interrupted(signals, code, tmp_path: Path):
+def test_interrupted_run_is_saved_as_interrupted(signals, code, tmp_path: Path, warm_kernels):
     out = tmp_path / "run.npz"
     proc = _spawn(["run", "--duration", "2000", "--out", str(out)], tmp_path)
     _started(proc)
@@ -229,7 +241,7 @@ def test_interrupted_run_is_saved_as_interrupted(signals, code, tmp_path: Path):
     assert res.signals["q"].shape[0] == res.t.size and "V" in res.signals
 
 
-def test_bench_interrupted_in_one_worker_caches_no_truncated_row(tmp_path: Path):
+def test_bench_interrupted_in_one_worker_caches_no_truncated_row(tmp_path: Path, warm_kernels):
     cache = tmp_path / "cache"
     proc = _spawn(["bench", "--robots", "two_link_planar", "--controllers", "asmc",
                    "--noise", "0", "--duration", "2000", "--cache", str(cache)], tmp_path)
@@ -253,7 +265,7 @@ def _descendants(pid: int) -> list[int]:
     return out
 
 
-def test_no_worker_outlives_a_killed_bench(tmp_path: Path):
+def test_no_worker_outlives_a_killed_bench(tmp_path: Path, warm_kernels):
     proc = _spawn(["bench", "--robots", "two_link_planar", "--controllers", "asmc,smc",
                    "--noise", "0", "--duration", "2000", "--workers", "2", "--cache", "none"],
                   tmp_path)
@@ -271,16 +283,16 @@ def test_no_worker_outlives_a_killed_bench(tmp_path: Path):
     assert alive == [], f"orphan workers {alive}"
 
 
-def test_paper_interrupted_writes_no_claims(tmp_path: Path):
-    proc = _spawn(["paper", "--out", str(tmp_path / "paper"), "--duration", "2000"], tmp_path)
+def test_paper_interrupted_writes_no_claims(tmp_path: Path, warm_kernels):
+    proc = _spawn(["paper", "--out", str(tmp_path / "paper")], tmp_path)
     _started(proc)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
     assert "no figures or claims written" in err and "Traceback" not in err
     assert not (tmp_path / "paper" / "claims.json").exists()
-    runs = list((tmp_path / "paper" / "runs").glob("*.npz"))
-    assert runs and load_result(runs[-1]).status == "interrupted"
+    statuses = [load_result(r).status for r in (tmp_path / "paper" / "runs").glob("*.npz")]
+    assert statuses.count("interrupted") == 1
 
 
 def test_interrupted_rows_are_never_cached(tmp_path: Path, monkeypatch):

@@ -183,6 +183,11 @@ class Controller(ABC):
         sig["tau"] = tau
         return tau
 
+    def lyapunov_spec(self) -> tuple[FloatArray, FloatArray | None] | None:
+        """``(λ, Γ)`` of the Lyapunov function (20) this law decreases (Γ ``None`` without
+        adaptation), or ``None`` when it defines none (the simulator then logs no V)."""
+        return None
+
     @abstractmethod
     def _control(self, t: float, q_meas: FloatArray, q: FloatArray, v: FloatArray,
                  qd: FloatArray, qd_d: FloatArray, qdd_d: FloatArray) -> FloatArray:

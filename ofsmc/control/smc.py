@@ -147,6 +147,9 @@ class SlidingModeController(Controller):
         super().reset(q0, v0, t0)
         self.theta_hat = self.theta0.copy()
 
+    def lyapunov_spec(self) -> tuple[FloatArray, FloatArray | None]:
+        return self._lam.copy(), self.gamma
+
     @property
     def gamma(self) -> FloatArray | None:
         """Γ as a vector, or ``None`` without adaptation."""

@@ -705,3 +705,21 @@ def aba(parent, kind, axis, rot, pos, pi, g, armature, q, v, tau, out):
     R, P = np.empty((n, 3, 3)), np.empty((n, 3))
     joint_transforms(parent, kind, axis, rot, pos, q, R, P)
     aba_kin(parent, kind, axis, R, P, pi, g, armature, v, tau, out)
+
+
+@njit(cache=True)
+def quadratic_mass_form(parent, kind, axis, rot, pos, pi, armature, Q, S, out):
+    """``out[k] = S_kᵀ M(q_k) S_k`` (one RNEA pass per row: ``M s = RNEA(q, 0, s)`` without
+    gravity)."""
+    n = parent.size
+    R, P = np.empty((n, 3, 3)), np.empty((n, 3))
+    zero = np.zeros(n)
+    nog = np.zeros(3)
+    ms = np.empty(n)
+    for k in range(Q.shape[0]):
+        joint_transforms(parent, kind, axis, rot, pos, Q[k], R, P)
+        rnea_kin(parent, kind, axis, R, P, pi, nog, zero, S[k], ms)
+        acc = 0.0
+        for i in range(n):
+            acc += S[k, i] * (ms[i] + armature[i] * S[k, i])
+        out[k] = acc

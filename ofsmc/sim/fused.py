@@ -162,9 +162,7 @@ def plan_fused(plant_robot, controller, cfg, sensor, q0, v0) -> FusedPlan:
     a["res"] = 0.0 if res is None else float(res)
     a["delay"] = int(cfg.noise.delay)
     # the reference at every sample
-    t_log = np.arange(n) * cfg.dt
-    a["QD"], a["QDD"], a["QDDD"] = (np.ascontiguousarray(x) for x in
-                                    controller.reference.sample(t_log))
+    a["QD"], a["QDD"], a["QDDD"] = reference_table(controller.reference, n, cfg.dt)
     a["dt"], a["h"], a["substeps"] = cfg.dt, cfg.dt / cfg.substeps, int(cfg.substeps)
     a["qmax2"], a["vmax2"] = cfg.max_position ** 2, cfg.max_velocity ** 2
     a["max_meas"] = float(controller.max_position)
@@ -180,6 +178,11 @@ def plan_fused(plant_robot, controller, cfg, sensor, q0, v0) -> FusedPlan:
     st["vd0"] = v_obs0.copy()
     a["state"] = st
     return FusedPlan(a, nv, p)
+
+
+def reference_table(reference, n: int, dt: float) -> tuple[np.ndarray, ...]:
+    """``(q_d, q̇_d, q̈_d)`` at the ``n`` samples ``k dt`` (contiguous ``(n, nv)`` arrays)."""
+    return tuple(np.ascontiguousarray(x) for x in reference.sample(np.arange(n) * dt))
 
 
 def _plant_friction(robot) -> tuple[np.ndarray, np.ndarray, bool]:

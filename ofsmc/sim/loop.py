@@ -280,6 +280,8 @@ def simulate(plant_robot, controller: Controller, config: SimConfig | None = Non
         signals_out = {"t": t_log[:k_done]}
         signals_out.update({name: arr[:k_done] for name, arr in logs.items()})
         signals_out.update({name: arr[:k_done] for name, arr in extra.items()})
+        for name in ("q_d", "qd_d", "qdd_d", "tau_cmd", "tau"):  # stopped before the 1st step
+            signals_out.setdefault(name, np.empty((0, nv)))
         V = lyapunov(plant_robot, controller, signals_out)
         if V is not None:
             signals_out["V"] = V
@@ -399,22 +401,33 @@ def log_bytes(samples: int, nv: int, p: int) -> int:
 
 
 def lyapunov(plant_robot, controller: Controller, s: dict[str, FloatArray]) -> FloatArray | None:
-    r""":math:`V = \tfrac12 S^T M(q) S + \tfrac12 \tilde\theta^T \Gamma^{-1} \tilde\theta` with the
-    true S and M of the plant and :math:`\tilde\theta = \theta - \hat\theta`, for the sliding-mode
-    controllers (the θ̃ term only when adaptive and on the same parameterization)."""
-    from ofsmc.control.smc import SlidingModeController
-
-    if not isinstance(controller, SlidingModeController) or s["t"].size == 0:
+    r""":math:`V = \tfrac12 S^T M(q) S + \tfrac12 \tilde\theta^T \Gamma^{-1} \tilde\theta` (eq. 20)
+    with the true S and M of the plant and :math:`\tilde\theta = \theta - \hat\theta`, for the
+    controllers that define it (:meth:`Controller.lyapunov_spec`; the θ̃ term only when adaptive
+    and on the same parameterization)."""
+    spec = controller.lyapunov_spec()
+    if spec is None or s["t"].size == 0:
         return None
-    lam = controller._lam
-    S = (s["v"] - s["qd_d"]) + lam * (s["q"] - s["q_d"])
-    V = np.empty(S.shape[0])
-    for i in range(S.shape[0]):
-        M = plant_robot._mass_matrix(s["q"][i])
-        V[i] = 0.5 * S[i] @ M @ S[i]
-    gamma = controller.gamma
+    lam, gamma = spec
+    S = np.ascontiguousarray((s["v"] - s["qd_d"]) + lam * (s["q"] - s["q_d"]))
+    V = 0.5 * kinetic_form(plant_robot, np.ascontiguousarray(s["q"]), S)
     same = plant_robot.parameterization is controller.robot.parameterization
     if gamma is not None and same and "theta_hat" in s:
         err = plant_robot.theta - s["theta_hat"]
         V += 0.5 * np.sum(err * err / gamma, axis=1)
     return V
+
+
+def kinetic_form(robot, Q: FloatArray, S: FloatArray) -> FloatArray:
+    """``S_kᵀ M(q_k) S_k`` for every row k (compiled when the robot's tree compiles)."""
+    from ofsmc.dynamics import TreeUnsupported
+    from ofsmc.dynamics.tree import quadratic_mass_form
+
+    try:
+        tree = robot.compiled_tree()
+    except TreeUnsupported:
+        return np.array([S[i] @ robot.mass_matrix(Q[i]) @ S[i] for i in range(S.shape[0])])
+    out = np.empty(S.shape[0])
+    quadratic_mass_form(tree.parent, tree.kind, tree.axis, tree.rot, tree.pos, tree.pi,
+                        tree.armature, Q, S, out)
+    return out
