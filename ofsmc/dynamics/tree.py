@@ -203,9 +203,9 @@ def compile_tree(robot) -> CompiledTree:
         elif body in ("PX", "PY", "PZ"):
             kind[j - 1], axis[j - 1] = PRISMATIC, _AXES[body[-1]]
         elif body in ("RevoluteUnaligned", "RevoluteUnboundedUnaligned"):
-            kind[j - 1], axis[j - 1] = REVOLUTE, np.asarray(joint.extract().axis, dtype=float)
+            kind[j - 1], axis[j - 1] = REVOLUTE, _motion_subspace(joint)[3:]
         elif body == "PrismaticUnaligned":
-            kind[j - 1], axis[j - 1] = PRISMATIC, np.asarray(joint.extract().axis, dtype=float)
+            kind[j - 1], axis[j - 1] = PRISMATIC, _motion_subspace(joint)[:3]
         else:
             raise TreeUnsupported(f"joint {model.names[j]!r} is a {name}, which the compiled "
                                   "tree does not know")
@@ -218,6 +218,17 @@ def compile_tree(robot) -> CompiledTree:
     return CompiledTree(parent, kind, axis, rot, pos, pi,
                         np.asarray(model.gravity.linear, dtype=float).copy(),
                         np.asarray(model.armature, dtype=float).copy())
+
+
+def _motion_subspace(joint) -> np.ndarray:
+    """The joint's motion subspace S (6,) in its frame, Pinocchio's order (linear, angular)
+    (not every joint model exposes its axis; every one computes S)."""
+    data = joint.createData()
+    q = np.zeros(joint.nq)
+    if joint.nq == 2:  # unbounded: (cos, sin)
+        q[0] = 1.0
+    joint.calc(data, q)
+    return np.asarray(data.S, dtype=float).reshape(6)
 
 
 # ---------------------------------------------------------------------- compiled algorithms

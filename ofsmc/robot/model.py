@@ -451,7 +451,7 @@ class Robot:
         qp = q if self._config_is_angles else self._to_pin(q)
         y = pin.computeJointTorqueRegressor(self.model, self.data, qp, w1, a_r)
         y -= pin.computeJointTorqueRegressor(self._model_nog, self._data_nog, qp, w2, self._zeros)
-        return y
+        return y.reshape(self.nv, -1)  # a 1-joint arm's (1, 10) comes back from Boost as (10,)
 
     def _full_regressor_w(
         self, q: FloatArray, w1: FloatArray, w2: FloatArray, a_r: FloatArray
@@ -460,7 +460,7 @@ class Robot:
         qp = self._to_pin(q)
         y = pin.computeJointTorqueRegressor(self.model, self.data, qp, w1, a_r)
         y -= pin.computeJointTorqueRegressor(self._model_nog, self._data_nog, qp, w2, self._zeros)
-        return y
+        return y.reshape(self.nv, -1)  # a 1-joint arm's (1, 10) comes back from Boost as (10,)
 
     def _regressor_and_known(
         self, q: FloatArray, v: FloatArray, v_r: FloatArray, a_r: FloatArray

@@ -1,0 +1,194 @@
+"""The compiled dynamics against Pinocchio, and the fused closed loop against the Pinocchio-path
+loop (same seed, same scenario: the same run to rounding)."""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from conftest import BUILTIN, get_robot
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from test_random_chains import random_chain
+
+import ofsmc
+from ofsmc.dynamics import TreeUnsupported, compile_tree
+from ofsmc.errors import ConfigError
+from ofsmc.robot.chain import serial_chain_urdf
+from ofsmc.scenarios import PAPER_SCENARIOS, build, default_scenario
+from ofsmc.sim import SimConfig, simulate
+from ofsmc.sim.loop import choose_path
+
+ARMS = ("panda", "ur5", "kinova", "z1", "xarm7")
+#: arms whose default AOFBSMC is bounded for 20 s with masses and full (xarm7 with every
+#: inertial parameter adapted diverges near 15 s on both paths: gradient + box keeps no body
+#: physical)
+ARMS_20S = ("panda", "ur5", "kinova", "z1", "so101")
+
+
+def _state(robot, rng):
+    q = robot.random_configuration(rng)
+    return q, *rng.standard_normal((4, robot.nv))
+
+
+def _compare(tree, robot, rng, rtol=1e-10) -> None:
+    q, v, vr, ar, s = _state(robot, rng)
+    qp = robot.configuration(q)
+    data = robot.model.createData()
+    scale = lambda x: max(1.0, float(np.abs(x).max()))  # noqa: E731
+    M = robot.mass_matrix(q)
+    assert np.abs(tree.mass_matrix(q) - M).max() <= rtol * scale(M)
+    tau = rng.standard_normal(robot.nv) * 3
+    a_pin = pin.aba(robot.model, data, qp, v, tau)
+    for a in (tree.forward_dynamics(q, v, tau), tree.forward_dynamics_cholesky(q, v, tau)):
+        assert np.abs(a - a_pin).max() <= rtol * scale(a_pin)
+    Y = robot.full_regressor(q, v, vr, ar)
+    assert np.abs(tree.slotine_li(q, v, vr, ar) - Y @ tree.pi).max() <= rtol * scale(Y @ tree.pi)
+    assert np.abs(tree.regressor_transpose(q, v, vr, ar, s) - Y.T @ s).max() <= \
+        rtol * scale(Y.T @ s)
+    # with other parameters than the model's (an estimate): linear in π
+    pi2 = tree.pi * rng.uniform(0.5, 1.5, tree.pi.size)
+    assert np.abs(tree.slotine_li(q, v, vr, ar, pi2) - Y @ pi2).max() <= rtol * scale(Y @ pi2)
+
+
+@pytest.mark.parametrize("name", [*BUILTIN, *ARMS, "so101", "ur10"])
+def test_compiled_dynamics_match_pinocchio(name, rng) -> None:
+    robot = get_robot(name, "full")
+    tree = robot.compiled_tree()  # checked at first use too
+    for _ in range(5):
+        _compare(tree, robot, rng)
+
+
+@settings(max_examples=60, derandomize=True, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(seed=st.integers(0, 2**32 - 1))
+def test_compiled_dynamics_on_random_chains(seed, tmp_path_factory) -> None:
+    """Revolute, continuous and prismatic joints about arbitrary axes and placements."""
+    path = tmp_path_factory.mktemp("chain") / "chain.urdf"
+    path.write_text(serial_chain_urdf("chain", random_chain(seed)))
+    robot = ofsmc.load_robot(path)
+    tree = compile_tree(robot)
+    rng = np.random.default_rng(seed)
+    for _ in range(2):
+        _compare(tree, robot, rng, rtol=1e-9)
+
+
+def test_an_unknown_joint_runs_on_the_pinocchio_path(monkeypatch, caplog) -> None:
+    model = pin.Model()
+    jid = model.addJoint(0, pin.JointModelSpherical(), pin.SE3.Identity(), "ball")
+    model.appendBodyToJoint(jid, pin.Inertia.Random(), pin.SE3.Identity())
+
+    class Fake:
+        pass
+
+    fake = Fake()
+    fake.model = model
+    with pytest.raises(TreeUnsupported, match="'ball' .*not a 1-DoF joint"):
+        compile_tree(fake)
+    robot = get_robot("two_link_planar", "masses")
+    scn = PAPER_SCENARIOS["fig4"]
+    plant, ctl, _ = build(scn)
+
+    def unsupported():
+        raise TreeUnsupported("joint 'x' is a JointModelSpherical")
+
+    monkeypatch.setattr(plant, "compiled_tree", unsupported)
+    with caplog.at_level(logging.INFO, logger="ofsmc"):
+        assert choose_path("auto", plant, ctl) == "pinocchio"
+    assert "runs on the Pinocchio path: the compiled dynamics: joint 'x'" in caplog.text
+    with pytest.raises(ConfigError, match="path='compiled' cannot run this"):
+        choose_path("compiled", plant, ctl)
+    assert robot.compiled_tree() is robot.compiled_tree()  # cached
+
+
+def test_what_stays_on_the_pinocchio_path() -> None:
+    for name in ("fig6-model-4", "fig7"):
+        plant, ctl, _ = build(PAPER_SCENARIOS[name])
+        assert choose_path("auto", plant, ctl) == "pinocchio"
+        with pytest.raises(ConfigError, match="runs on the Pinocchio path"):
+            choose_path("compiled", plant, ctl)
+
+
+def _both(scn, duration):
+    scn = dataclasses.replace(scn, sim=dataclasses.replace(scn.sim, duration=duration))
+    out = []
+    for path in ("pinocchio", "compiled"):
+        plant, ctl, sim = build(scn)
+        out.append(simulate(plant, ctl, dataclasses.replace(sim, path=path)))
+    return out
+
+
+@pytest.mark.parametrize("robot", [*BUILTIN, *ARMS_20S])
+@pytest.mark.parametrize("params", ["masses", "full"])
+def test_fused_loop_matches_the_pinocchio_loop_over_20_s(robot, params) -> None:
+    # θ̂(0) = θ: with every inertial parameter adapted from a wrong start (0.5 θ on z1, 0.8 θ on
+    # xarm7) the gradient law diverges within 10 s on both paths (a property of the defaults
+    # there, not of the path)
+    scn = default_scenario(robot, "aofbsmc", params=params)
+    a, b = _both(scn, 20.0)
+    assert a.meta["path"] == "pinocchio" and b.meta["path"] == "compiled"
+    assert a.status == b.status == "ok"
+    assert sorted(a.signals) == sorted(b.signals)
+    assert np.abs(a.signals["q"] - b.signals["q"]).max() <= 1e-9
+    for key in ("theta_hat", "tau", "V"):
+        ref = np.abs(a.signals[key]).max()
+        assert np.abs(a.signals[key] - b.signals[key]).max() <= 1e-7 * max(1.0, ref), key
+
+
+@pytest.mark.parametrize(("controller", "velocity", "noise"), [
+    ("smc", "true", False), ("asmc", "true", False), ("asmc", "difference", True),
+    ("asmc", "linear", True), ("ofbsmc", "true", True), ("aofbsmc", "true", True),
+    ("ct", "true", False), ("ct", "difference", False), ("ct", "linear", True),
+])
+@pytest.mark.parametrize("robot", ["two_link_planar", "panda"])
+def test_every_supported_controller_matches(robot, controller, velocity, noise) -> None:
+    from ofsmc.scenarios import PAPER_NOISE
+
+    scn = default_scenario(robot, controller, velocity=velocity)
+    sim = dataclasses.replace(scn.sim, noise=PAPER_NOISE if noise else scn.sim.noise, seed=3)
+    a, b = _both(dataclasses.replace(scn, sim=sim, theta_hat_factor=0.7), 4.0)
+    assert a.status == b.status
+    assert np.abs(a.signals["q"] - b.signals["q"]).max() <= 1e-9
+
+
+def test_levant_matches_to_its_switching_sensitivity() -> None:
+    """Levant's sgn and √|·| amplify rounding: the paths agree to ~1e-9 rad, not 1e-15."""
+    a, b = _both(default_scenario("panda", "asmc", velocity="levant"), 4.0)
+    assert np.abs(a.signals["q"] - b.signals["q"]).max() <= 1e-7
+
+
+def test_friction_quantization_and_delay_match(tmp_path: Path) -> None:
+    from ofsmc.sim import NoiseConfig
+
+    scn = default_scenario("three_link_planar_vertical", "aofbsmc")
+    scn = dataclasses.replace(scn, friction=True, sim=dataclasses.replace(
+        scn.sim, noise=NoiseConfig(sigma_q=1e-4, sigma_tau=0.1, counts_per_rev=2**16, delay=2)))
+    a, b = _both(scn, 3.0)
+    assert np.abs(a.signals["q"] - b.signals["q"]).max() <= 1e-9
+    np.testing.assert_array_equal(a.signals["q_meas"][:3], b.signals["q_meas"][:3])
+
+
+def test_fused_runs_are_bit_identical_with_a_seed() -> None:
+    from ofsmc.scenarios import PAPER_NOISE
+
+    scn = dataclasses.replace(default_scenario("panda", "aofbsmc"),
+                              sim=SimConfig(duration=2.0, noise=PAPER_NOISE, seed=5))
+    runs = []
+    for _ in range(2):
+        plant, ctl, sim = build(scn)
+        runs.append(simulate(plant, ctl, dataclasses.replace(sim, path="compiled")))
+    for key in runs[0].signals:
+        np.testing.assert_array_equal(runs[0].signals[key], runs[1].signals[key])
+
+
+def test_fused_divergence_keeps_the_log() -> None:
+    scn = PAPER_SCENARIOS["eps-0.05-nolimit"]
+    a, b = _both(scn, 4.0)
+    assert a.status == b.status == "diverged"
+    assert b.signals["q"].shape[0] == round(b.t_end / 1e-3)
+    # an unstable run's escape time moves with rounding (1.84 s vs 2.53 s here): not compared
+    assert max(a.t_end, b.t_end) < 4.0
