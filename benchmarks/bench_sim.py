@@ -1,10 +1,13 @@
-"""Real-time factor of the 1 kHz AOFBSMC closed loop (RK4, 1 substep, full logging).
+"""Real-time factor of the 1 kHz AOFBSMC closed loop (RK4, 1 substep, full logging), on the
+fused compiled path and on the Pinocchio path, beside a MuJoCo Python PD loop in the same run.
 
-On panda and two_link_planar, each run 3 times (median); if mujoco is installed, beside a MuJoCo
-Python PD loop (``mj_step`` at 1 ms, joint torques in ``qfrc_applied``, gains scaled to the
-effective inertia) on the same URDF (visual and collision elements stripped, since MuJoCo cannot
-read every mesh format; Panda's fingers stay free there), in the same run.
-Target: panda ≥ 40× real time.  Run: ``python benchmarks/bench_sim.py``.
+Robots: panda (``params=masses`` and ``full``), two_link_planar, ur5, kinova; each measurement
+is the median of 5 runs, the three loops interleaved so that machine load hits them alike. The
+MuJoCo loop is ``mj_step`` at 1 ms with joint torques in ``qfrc_applied`` and PD gains scaled to
+the effective inertia, on the same URDF (visual and collision elements stripped, since MuJoCo
+cannot read every mesh format; Panda's fingers stay free there).
+Target (issue 12): the fused loop ≥ 1.0× the MuJoCo loop on panda.
+Run: ``python benchmarks/bench_sim.py [--json]``.
 """
 
 from __future__ import annotations
@@ -25,22 +28,23 @@ import numpy as np
 from ofsmc.scenarios import default_scenario, run_scenario
 
 DURATION = 5.0
-TARGET = 40.0
+TARGET = 1.0  # × the MuJoCo PD loop
 
 
-def ofsmc_rtf(robot: str) -> float:
+def ofsmc_rtf(robot: str, params: str, path: str, repeat: int = 1) -> list[float]:
     import dataclasses
 
-    scn = default_scenario(robot, "aofbsmc")
-    scn = dataclasses.replace(scn, sim=dataclasses.replace(scn.sim, duration=DURATION))
-    rtfs = []
-    for _ in range(3):
+    scn = default_scenario(robot, "aofbsmc", params=params)
+    scn = dataclasses.replace(scn, sim=dataclasses.replace(scn.sim, duration=DURATION, path=path))
+    out = []
+    for _ in range(repeat):
         res = run_scenario(scn, design=False)
-        rtfs.append(res.meta["real_time_factor"])
-    return statistics.median(rtfs)
+        assert res.meta["path"] == path, res.meta["path"]
+        out.append(res.meta["real_time_factor"])
+    return out
 
 
-def mujoco_rtf(robot: str) -> float | None:
+def mujoco_rtf(robot: str, repeat: int = 1) -> list[float] | None:
     try:
         import mujoco
     except ImportError:
@@ -68,7 +72,7 @@ def mujoco_rtf(robot: str) -> float | None:
     qd = np.zeros(nv)
     log = np.empty((n, nv))
     rtfs = []
-    for _ in range(3):
+    for _ in range(repeat):
         mujoco.mj_resetData(model, data)
         t0 = time.perf_counter()
         for k in range(n):
@@ -76,19 +80,48 @@ def mujoco_rtf(robot: str) -> float | None:
             mujoco.mj_step(model, data)
             log[k] = data.qpos[:nv]
         rtfs.append(DURATION / (time.perf_counter() - t0))
-    return statistics.median(rtfs)
+    return rtfs
 
 
-def main() -> int:
-    print(f"1 kHz closed loop, {DURATION:g} s simulated, median of 3 runs")
-    for robot in ("panda", "two_link_planar"):
-        ours = ofsmc_rtf(robot)
-        mj = mujoco_rtf(robot)
-        extra = "" if mj is None else f"   MuJoCo PD loop {mj:7.1f}×   ratio {ours / mj:4.2f}"
-        print(f"{robot:16s} ofsmc AOFBSMC {ours:6.1f}× real time{extra}")
-        if robot == "panda":
-            verdict = "meets" if ours >= TARGET else "misses"
-            print(f"{'':16s} target ≥ {TARGET:g}× on panda: {verdict}")
+CASES = (("panda", "masses"), ("panda", "full"), ("two_link_planar", "masses"),
+         ("ur5", "masses"), ("kinova", "masses"))
+REPEAT = 5
+
+
+def main(argv: list[str] | None = None) -> int:
+    import json
+
+    argv = sys.argv[1:] if argv is None else argv
+    rows = []
+    for robot, params in CASES:
+        ofsmc_rtf(robot, params, "compiled")  # compile / load the kernels and the tree
+        fused, pin_path, mj = [], [], []
+        for _ in range(REPEAT):  # interleaved
+            fused += ofsmc_rtf(robot, params, "compiled")
+            pin_path += ofsmc_rtf(robot, params, "pinocchio")
+            m = mujoco_rtf(robot)
+            if m is not None:
+                mj += m
+        row = {"robot": robot, "params": params, "fused": statistics.median(fused),
+               "pinocchio": statistics.median(pin_path),
+               "mujoco": statistics.median(mj) if mj else None}
+        rows.append(row)
+    if "--json" in argv:
+        print(json.dumps(rows))
+        return 0
+    print(f"1 kHz AOFBSMC closed loop, {DURATION:g} s simulated, median of {REPEAT} interleaved "
+          "runs, real-time factors")
+    print(f"{'robot':16s} {'params':7s} {'fused':>8s} {'Pinocchio':>10s} {'MuJoCo PD':>10s} "
+          f"{'fused/MuJoCo':>13s} {'fused/Pinocchio':>16s}")
+    for r in rows:
+        mj = r["mujoco"]
+        print(f"{r['robot']:16s} {r['params']:7s} {r['fused']:7.1f}× {r['pinocchio']:9.1f}× "
+              + (f"{mj:9.1f}× {r['fused'] / mj:12.2f}×" if mj else f"{'—':>10s} {'—':>13s}")
+              + f" {r['fused'] / r['pinocchio']:15.2f}×")
+    panda = [r for r in rows if r["robot"] == "panda" and r["mujoco"]]
+    for r in panda:
+        verdict = "meets" if r["fused"] >= TARGET * r["mujoco"] else "misses"
+        print(f"panda {r['params']}: fused ≥ {TARGET:g}× the MuJoCo loop: {verdict}")
     return 0
 
 

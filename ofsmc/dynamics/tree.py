@@ -247,20 +247,14 @@ def joint_transforms(parent, kind, axis, rot, pos, q, R, P):
         if kind[i] == 0:  # rotation by q about the axis (Rodrigues)
             c, s = math.cos(q[i]), math.sin(q[i])
             t = 1.0 - c
-            J = np.empty((3, 3))
-            J[0, 0] = c + ax * ax * t
-            J[0, 1] = ax * ay * t - az * s
-            J[0, 2] = ax * az * t + ay * s
-            J[1, 0] = ay * ax * t + az * s
-            J[1, 1] = c + ay * ay * t
-            J[1, 2] = ay * az * t - ax * s
-            J[2, 0] = az * ax * t - ay * s
-            J[2, 1] = az * ay * t + ax * s
-            J[2, 2] = c + az * az * t
+            j00, j01, j02 = c + ax * ax * t, ax * ay * t - az * s, ax * az * t + ay * s
+            j10, j11, j12 = ay * ax * t + az * s, c + ay * ay * t, ay * az * t - ax * s
+            j20, j21, j22 = az * ax * t - ay * s, az * ay * t + ax * s, c + az * az * t
             for r in range(3):
-                for k in range(3):
-                    R[i, r, k] = rot[i, r, 0] * J[0, k] + rot[i, r, 1] * J[1, k] + \
-                        rot[i, r, 2] * J[2, k]
+                r0, r1, r2 = rot[i, r, 0], rot[i, r, 1], rot[i, r, 2]
+                R[i, r, 0] = r0 * j00 + r1 * j10 + r2 * j20
+                R[i, r, 1] = r0 * j01 + r1 * j11 + r2 * j21
+                R[i, r, 2] = r0 * j02 + r1 * j12 + r2 * j22
                 P[i, r] = pos[i, r]
         else:  # translation by q along the axis
             for r in range(3):
@@ -404,9 +398,14 @@ def slotine_li_kin(parent, kind, axis, R, P, pi, g, v, vr, ar, out):
     r"""``M a_r + C(q, v) v_r + g`` on precomputed joint transforms: two RNEA passes,
     :math:`2\,\mathrm{RNEA}((v+v_r)/\sqrt8, a_r) - \mathrm{RNEA}((v-v_r)/2, a_r)`."""
     n = parent.size
-    V, A, F = np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6))
-    w = np.empty(n)
-    t1 = np.empty(n)
+    slotine_li_ws(parent, kind, axis, R, P, pi, g, v, vr, ar, out, np.empty((n, 6)),
+                  np.empty((n, 6)), np.empty((n, 6)), np.empty(n), np.empty(n))
+
+
+@njit(cache=True)
+def slotine_li_ws(parent, kind, axis, R, P, pi, g, v, vr, ar, out, V, A, F, w, t1):
+    """:func:`slotine_li_kin` in the caller's workspace (no allocation: the loop's form)."""
+    n = parent.size
     k = 1.0 / math.sqrt(8.0)
     for i in range(n):
         w[i] = (v[i] + vr[i]) * k
@@ -451,13 +450,19 @@ def _grad_add(out, b, c, x0, x1, x2, y0, y1, y2, ya0, ya1, ya2, yl0, yl1, yl2):
 def regressor_transpose_kin(parent, kind, axis, R, P, g, v, vr, ar, s, out):
     r""":math:`Y_{\text{full}}(q, v, v_r, a_r)^T s` on precomputed joint transforms."""
     n = parent.size
-    V, A, X = np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6))
-    zero = np.zeros(n)
-    nog = np.zeros(3)
+    regressor_transpose_ws(parent, kind, axis, R, P, g, v, vr, ar, s, out, np.empty((n, 6)),
+                           np.empty((n, 6)), np.empty((n, 6)), np.empty(n), np.zeros(n),
+                           np.zeros(3))
+
+
+@njit(cache=True)
+def regressor_transpose_ws(parent, kind, axis, R, P, g, v, vr, ar, s, out, V, A, X, w, zero,
+                           nog):
+    """:func:`regressor_transpose_kin` in the caller's workspace (``zero``, ``nog`` zeros)."""
+    n = parent.size
     _forward(parent, kind, axis, R, P, s, zero, nog, X, A)  # ξ: body velocities of rates s
     for j in range(10 * n):
         out[j] = 0.0
-    w = np.empty(n)
     k = 1.0 / math.sqrt(8.0)
     for rep in range(2):
         c = 2.0 if rep == 0 else -1.0
@@ -609,13 +614,17 @@ def aba_kin(parent, kind, axis, R, P, pi, g, armature, v, tau, out):
     r"""Forward dynamics :math:`\ddot q = M^{-1}(\tau - C\dot q - g)` by the articulated-body
     algorithm (Featherstone), on precomputed joint transforms; armature on M's diagonal."""
     n = parent.size
-    V, C, Pa, U = np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6))
-    IA, X = np.empty((n, 6, 6)), np.empty((n, 6, 6))
-    D, u = np.empty(n), np.empty(n)
-    Ia = np.empty((6, 6))
-    tmp = np.empty((6, 6))
-    pa = np.empty(6)
-    Acc = np.empty((n, 6))
+    aba_ws(parent, kind, axis, R, P, pi, g, armature, v, tau, out, np.empty((n, 6)),
+           np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6, 6)),
+           np.empty((n, 6, 6)), np.empty(n), np.empty(n), np.empty((6, 6)), np.empty((6, 6)),
+           np.empty(6), np.empty((n, 6)))
+
+
+@njit(cache=True)
+def aba_ws(parent, kind, axis, R, P, pi, g, armature, v, tau, out, V, C, Pa, U, IA, X, D, u,
+           Ia, tmp, pa, Acc):
+    """:func:`aba_kin` in the caller's workspace (no allocation: the loop's form)."""
+    n = parent.size
     for i in range(n):
         _motion_transform(R, P, i, X[i])
         p = parent[i]

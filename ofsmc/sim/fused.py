@@ -121,7 +121,8 @@ def plan_fused(plant_robot, controller, cfg, sensor, q0, v0) -> FusedPlan:
         adaptive = controller.adaptation is not None
         known = ctl_robot.known_armature()
         arm_known = z if known is None else known
-    a["P"], a["pi0"], a["p_in"], a["terms"], a["arm_known"] = par_P, pi0, p_in, terms, arm_known
+    a["p_ptr"], a["p_row"], a["p_val"] = _columns(par_P[:, :p_in] if not is_ct else par_P)
+    a["pi0"], a["p_in"], a["terms"], a["arm_known"] = pi0, p_in, terms, arm_known
     p = theta.size
     if adaptive:
         lo, hi, inv_delta, floor, ceil, project = controller.adaptation.box()
@@ -180,6 +181,18 @@ def plan_fused(plant_robot, controller, cfg, sensor, q0, v0) -> FusedPlan:
     return FusedPlan(a, nv, p)
 
 
+def _columns(P: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """P in compressed columns: ``(ptr, row, value)`` of its nonzeros."""
+    ptr, rows, vals = [0], [], []
+    for c in range(P.shape[1]):
+        nz = np.flatnonzero(P[:, c])
+        rows.extend(nz.tolist())
+        vals.extend(P[nz, c].tolist())
+        ptr.append(len(rows))
+    return (np.array(ptr, dtype=np.int64), np.array(rows, dtype=np.int64),
+            np.array(vals, dtype=float))
+
+
 def reference_table(reference, n: int, dt: float) -> tuple[np.ndarray, ...]:
     """``(q_d, q̇_d, q̈_d)`` at the ``n`` samples ``k dt`` (contiguous ``(n, nv)`` arrays)."""
     return tuple(np.ascontiguousarray(x) for x in reference.sample(np.arange(n) * dt))
@@ -199,7 +212,8 @@ def run_fused(plan: FusedPlan, logs: dict, k0: int, k1: int) -> tuple[int, int]:
     return _chunk(
         k0, k1, a["parent"], a["kind"], a["axis"], a["rot"], a["pos"], a["g"], a["plant_pi"],
         a["plant_arm"], a["damp"], a["coul"], a["fric"], a["ctl_arm"], a["law"], a["kp"],
-        a["kd"], a["ct_pi"], a["P"], a["pi0"], a["p_in"], a["terms"], a["arm_known"], a["lam"],
+        a["kd"], a["ct_pi"], a["p_ptr"], a["p_row"], a["p_val"], a["pi0"], a["p_in"],
+        a["terms"], a["arm_known"], a["lam"],
         a["kfb"], a["ksw"], a["inv_phi"], a["adaptive"], a["gamma"], a["lo"], a["hi"],
         a["inv_delta"], a["floor"], a["ceil"], a["project"], a["tau_max"], a["limit_on"],
         a["output_feedback"], a["vel"], a["Ad"], a["Bd"], a["Fd"], a["lev_k0"], a["lev_k1"],
@@ -230,19 +244,23 @@ def timed_chunks(plan: FusedPlan, logs: dict, n: int, progress=None):
 
 
 @njit(cache=True)
-def _accel(parent, kind, axis, rot, pos, g, pi, arm, damp, coul, fric, q, v, tau, out):
+def _accel(parent, kind, axis, rot, pos, g, pi, arm, damp, coul, fric, q, v, tau, out, ws):
+    """The plant's acceleration under the held torque minus its joint friction."""
+    R, P, net, V, C, Pa, U, IA, X, D, u, Ia, tmp, pa, Acc = ws
     n = q.size
-    net = np.empty(n)
     for i in range(n):
         net[i] = tau[i]
         if fric:
             net[i] -= damp[i] * v[i] + coul[i] * math.tanh(v[i] / COULOMB_VELOCITY)
-    T.aba(parent, kind, axis, rot, pos, pi, g, arm, q, v, net, out)
+    T.joint_transforms(parent, kind, axis, rot, pos, q, R, P)
+    T.aba_ws(parent, kind, axis, R, P, pi, g, arm, v, net, out, V, C, Pa, U, IA, X, D, u, Ia,
+             tmp, pa, Acc)
 
 
 @njit(cache=True)
 def _chunk(k0, k1, parent, kind, axis, rot, pos, g, plant_pi, plant_arm, damp, coul, fric,
-           ctl_arm, law, kp, kd, ct_pi, P, pi0, p_in, terms, arm_known, lam, kfb, ksw, inv_phi,
+           ctl_arm, law, kp, kd, ct_pi, p_ptr, p_row, p_val, pi0, p_in, terms, arm_known, lam,
+           kfb, ksw, inv_phi,
            adaptive, gamma, lo, hi, inv_delta, floor, ceil, project, tau_max, limit_on,
            output_feedback, vel, Ad, Bd, Fd, lev_k0, lev_k1, lev_h, lev_sub, w_q, w_tau, res,
            delay, QD, QDD, QDDD, dt, h, substeps, qmax2, vmax2, max_meas, q, v, theta, x, held,
@@ -265,6 +283,16 @@ def _chunk(k0, k1, parent, kind, axis, rot, pos, g, plant_pi, plant_arm, damp, c
     q2, v2, q3, v3, q4, v4 = (np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n),
                               np.empty(n))
     zero = np.zeros(n)
+    nog = np.zeros(3)
+    # workspaces: the dynamics allocate nothing per sample
+    ws = (np.empty((n, 3, 3)), np.empty((n, 3)), np.empty(n), np.empty((n, 6)),
+          np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6, 6)),
+          np.empty((n, 6, 6)), np.empty(n), np.empty(n), np.empty((6, 6)), np.empty((6, 6)),
+          np.empty(6), np.empty((n, 6)))
+    Vw, Aw, Fw, ww, tw = np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6)), np.empty(n), \
+        np.empty(n)
+    # the parameterization's P by columns (its nonzeros only: masses, payload and full are
+    # selections or scalings of π's entries)
     for k in range(k0, k1):
         qd, qd_d, qdd_d = QD[k], QDD[k], QDDD[k]
         # -------------------------------------------------- sensor
@@ -330,11 +358,13 @@ def _chunk(k0, k1, parent, kind, axis, rot, pos, g, plant_pi, plant_arm, damp, c
         if law == 0:
             sliding_pre(qu, vh, qd, qd_d, qdd_d, lam, S, vr, ar, w1, w2)
             for j in range(pi0.size):
-                acc = pi0[j]
-                for c in range(p_in):
-                    acc += P[j, c] * theta[c]
-                pi_hat[j] = acc
-            T.slotine_li_kin(parent, kind, axis, R, Pm, pi_hat, g, vh, vr, ar, model_tau)
+                pi_hat[j] = pi0[j]
+            for c in range(p_in):
+                th = theta[c]
+                for e in range(p_ptr[c], p_ptr[c + 1]):
+                    pi_hat[p_row[e]] += p_val[e] * th
+            T.slotine_li_ws(parent, kind, axis, R, Pm, pi_hat, g, vh, vr, ar, model_tau, Vw, Aw,
+                            Fw, ww, tw)
             for t_ in range(nterm):
                 for i in range(n):
                     th = theta[p_in + t_ * n + i]
@@ -352,11 +382,12 @@ def _chunk(k0, k1, parent, kind, axis, rot, pos, g, plant_pi, plant_arm, damp, c
             for i in range(n):
                 L_S[k, i] = S[i]
             if adaptive:
-                T.regressor_transpose_kin(parent, kind, axis, R, Pm, g, vh, vr, ar, S, gfull)
+                T.regressor_transpose_ws(parent, kind, axis, R, Pm, g, vh, vr, ar, S, gfull, Vw,
+                                         Aw, Fw, ww, zero, nog)
                 for c in range(p_in):
                     acc = 0.0
-                    for j in range(pi0.size):
-                        acc += P[j, c] * gfull[j]
+                    for e in range(p_ptr[c], p_ptr[c + 1]):
+                        acc += p_val[e] * gfull[p_row[e]]
                     grad[c] = acc
                 for t_ in range(nterm):
                     for i in range(n):
@@ -406,22 +437,22 @@ def _chunk(k0, k1, parent, kind, axis, rot, pos, g, plant_pi, plant_arm, damp, c
         for _ in range(substeps):
             hh = 0.5 * h
             _accel(parent, kind, axis, rot, pos, g, plant_pi, plant_arm, damp, coul, fric, q,
-                   v, ta, a1)
+                   v, ta, a1, ws)
             for i in range(n):
                 q2[i] = q[i] + hh * v[i]
                 v2[i] = v[i] + hh * a1[i]
             _accel(parent, kind, axis, rot, pos, g, plant_pi, plant_arm, damp, coul, fric, q2,
-                   v2, ta, a2)
+                   v2, ta, a2, ws)
             for i in range(n):
                 q3[i] = q[i] + hh * v2[i]
                 v3[i] = v[i] + hh * a2[i]
             _accel(parent, kind, axis, rot, pos, g, plant_pi, plant_arm, damp, coul, fric, q3,
-                   v3, ta, a3)
+                   v3, ta, a3, ws)
             for i in range(n):
                 q4[i] = q[i] + h * v3[i]
                 v4[i] = v[i] + h * a3[i]
             _accel(parent, kind, axis, rot, pos, g, plant_pi, plant_arm, damp, coul, fric, q4,
-                   v4, ta, a4)
+                   v4, ta, a4, ws)
             h6 = h / 6.0
             for i in range(n):
                 qs[i] = q[i] + h6 * (v[i] + 2.0 * (v2[i] + v3[i]) + v4[i])
