@@ -49,6 +49,9 @@ def get_argument_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("robots", help="list the robot names that --robot accepts")
     p.set_defaults(func=cmd_robots)
 
+    p = sub.add_parser("controllers", help="list the controllers --controller accepts")
+    p.set_defaults(func=cmd_controllers)
+
     p = sub.add_parser("info", help="print a robot's joints, limits and parameterization")
     p.add_argument("robot", help="built-in or example-robot-data name, or a URDF path")
     p.add_argument("--params", default="full", help="full, masses, payload or base")
@@ -131,6 +134,17 @@ def cmd_robots(args: argparse.Namespace) -> int:
 
     print("built-in:          " + ", ".join(BUILTIN_ROBOTS))
     print("example-robot-data: " + ", ".join(EXAMPLE_ROBOTS))
+    return 0
+
+
+def cmd_controllers(args: argparse.Namespace) -> int:
+    from ofsmc.control import REGISTRY
+
+    for e in REGISTRY.values():
+        vel = ("--velocity " + "|".join(e.velocity_sources)) if e.velocity_sources else \
+            "own velocity estimate"
+        print(f"{e.name:9s} {e.equations:16s} {e.description}; {vel}; paths: "
+              f"{', '.join(e.paths)}")
     return 0
 
 

@@ -47,17 +47,17 @@ TIMING_FIELDS = ("wall_time", "real_time_factor")
 
 def parse_controller(text: str) -> tuple[str, str]:
     """``asmc:difference`` → ``("asmc", "difference")``; checks both names."""
-    from ofsmc.control.factory import CONTROLLERS, STATE_FEEDBACK, VELOCITY_SOURCES
+    from ofsmc.control.factory import CONTROLLERS, REGISTRY, STATE_FEEDBACK, VELOCITY_SOURCES
 
     name, _, velocity = text.strip().partition(":")
     velocity = velocity or "true"
-    if name not in CONTROLLERS:
+    if name not in REGISTRY:
         raise ConfigError(f"controller {name!r} is unknown; expected one of "
                           f"{', '.join(CONTROLLERS)} (optionally NAME:VELOCITY)")
     if velocity not in VELOCITY_SOURCES:
         raise ConfigError(f"velocity {velocity!r} in {text!r} is unknown; expected one of "
                           f"{', '.join(VELOCITY_SOURCES)}")
-    if velocity != "true" and name not in STATE_FEEDBACK:
+    if velocity != "true" and not REGISTRY[name].state_feedback:
         raise ConfigError(f"{name} estimates its own velocity; ':{velocity}' only applies to "
                           f"{', '.join(STATE_FEEDBACK)}")
     return name, velocity
@@ -194,7 +194,7 @@ def _scenario(row: BenchRow, *, limits: bool = True):
     spec = scn.controller
     if row.mismatch != 1.0:
         scn = dataclasses.replace(scn, theta_hat_factor=row.mismatch)
-    elif name in ("asmc", "aofbsmc", "smo-asmc") and row.robot == "two_link_planar":
+    elif spec.entry.adaptive and row.robot == "two_link_planar":
         spec = dataclasses.replace(spec, theta_hat=None)  # same start as every other robot
     noise = NoiseConfig()
     if row.noise > 0 and limits:

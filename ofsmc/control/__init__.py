@@ -6,8 +6,12 @@ from ofsmc.control.computed_torque import ComputedTorqueController
 from ofsmc.control.design import DesignReport, DesignWarning, design_check
 from ofsmc.control.factory import (
     CONTROLLERS,
+    REGISTRY,
+    STATE_FEEDBACK,
     VELOCITY_SOURCES,
+    ControllerEntry,
     ControllerSpec,
+    controller_entry,
     make_controller,
     make_velocity_source,
 )
@@ -23,10 +27,13 @@ from ofsmc.control.smo_asmc import SMOAdaptiveController
 
 __all__ = [
     "CONTROLLERS",
+    "REGISTRY",
+    "STATE_FEEDBACK",
     "VELOCITY_SOURCES",
     "AdaptationConfig",
     "ComputedTorqueController",
     "Controller",
+    "ControllerEntry",
     "ControllerSpec",
     "DesignReport",
     "DesignWarning",
@@ -36,6 +43,7 @@ __all__ = [
     "SlidingModeController",
     "SmoothProjection",
     "TorqueLimit",
+    "controller_entry",
     "design_check",
     "make_controller",
     "make_velocity_source",

@@ -1,4 +1,6 @@
-"""Build controllers by their CLI names: smc, ofbsmc, asmc, aofbsmc, smo-asmc, ct."""
+"""Build controllers by their CLI names, from the one registry of controllers (:data:`REGISTRY`:
+name, equations, whether it adapts or needs only positions, the velocity sources it takes and
+the simulation paths that run it). The CLI, the scenarios and the benchmark read it."""
 
 from __future__ import annotations
 
@@ -24,12 +26,75 @@ from ofsmc.observers import (
 )
 from ofsmc.reference import Reference
 
-__all__ = ["CONTROLLERS", "VELOCITY_SOURCES", "ControllerSpec", "make_controller",
-           "make_velocity_source"]
+__all__ = ["CONTROLLERS", "REGISTRY", "STATE_FEEDBACK", "VELOCITY_SOURCES", "ControllerEntry",
+           "ControllerSpec", "controller_entry", "make_controller", "make_velocity_source"]
 
-CONTROLLERS = ("smc", "ofbsmc", "asmc", "aofbsmc", "smo-asmc", "ct")
 VELOCITY_SOURCES = ("true", "difference", "levant", "linear")
-STATE_FEEDBACK = ("smc", "asmc", "ct")
+
+
+@dataclass(frozen=True)
+class ControllerEntry:
+    """One controller as the registry declares it.
+
+    Attributes:
+        name: the CLI name.
+        equations: the paper's equation numbers (or the baseline's name).
+        description: one line.
+        family: ``sliding-mode`` (design check applies), ``smo`` or ``model-based``.
+        adaptive: whether θ̂ adapts (the benchmark's mismatch starts it at f · θ).
+        output_feedback: whether it needs only positions (its own observer).
+        velocity_sources: what ``--velocity`` may choose (empty: it estimates its own).
+        paths: simulation paths that run it (``compiled``: the fused loop).
+    """
+
+    name: str
+    equations: str
+    description: str
+    family: str
+    adaptive: bool
+    output_feedback: bool
+    velocity_sources: tuple[str, ...]
+    paths: tuple[str, ...]
+
+    @property
+    def state_feedback(self) -> bool:
+        return bool(self.velocity_sources)
+
+
+_SF, _BOTH = VELOCITY_SOURCES, ("pinocchio", "compiled")
+#: every controller ofsmc builds, declared once
+REGISTRY: dict[str, ControllerEntry] = {e.name: e for e in (
+    ControllerEntry("smc", "(3)", "sliding-mode control, fixed model", "sliding-mode", False,
+                    False, _SF, _BOTH),
+    ControllerEntry("ofbsmc", "(8), (9)", "output-feedback SMC with the linear observer",
+                    "sliding-mode", False, True, (), _BOTH),
+    ControllerEntry("asmc", "(15)–(17)", "adaptive SMC with smooth projection", "sliding-mode",
+                    True, False, _SF, _BOTH),
+    ControllerEntry("aofbsmc", "(21)–(22), (9)", "adaptive output-feedback SMC",
+                    "sliding-mode", True, True, (), _BOTH),
+    ControllerEntry("smo-asmc", "(27)–(28)", "adaptive control on the sliding-mode observer",
+                    "smo", True, True, (), ("pinocchio",)),
+    ControllerEntry("ct", "computed torque", "computed torque (feedback linearization)",
+                    "model-based", False, False, _SF, _BOTH),
+    ControllerEntry("pd+", "PD+", "PD+ (model feedforward and PD feedback)", "model-based",
+                    False, False, _SF, _BOTH),
+)}
+CONTROLLERS = tuple(REGISTRY)
+STATE_FEEDBACK = tuple(n for n, e in REGISTRY.items() if e.state_feedback)
+
+
+def controller_entry(name: str) -> ControllerEntry:
+    """The registry's entry for ``name``.
+
+    Raises:
+        ConfigError: an unknown name (the message lists the known ones).
+    """
+    try:
+        return REGISTRY[name]
+    except KeyError:
+        raise ConfigError(
+            f"controller {name!r} is unknown; expected one of {', '.join(CONTROLLERS)}"
+        ) from None
 
 
 @dataclass(frozen=True)
@@ -51,7 +116,9 @@ class ControllerSpec:
         smo: sliding-mode observer gains (smo-asmc); smo_k_feedback, smo_lam, smo_eta its law;
             smo_switch the K of the extra −K sgn(ŝ) term (0: none); smo_reconstruct the paper's
             reconstructed s and q̈_r in the adaptation.
-        ct_omega: computed-torque bandwidth [rad/s].
+        ct_omega: computed-torque (and PD+) bandwidth [rad/s].
+        pd_kp, pd_kd: PD+ gains [N·m/rad], [N·m·s/rad] (default ω² m_i, 2ω m_i with m_i the
+            effective inertia at the reference's start).
     """
 
     name: str = "aofbsmc"
@@ -71,12 +138,11 @@ class ControllerSpec:
     smo_switch: float = 0.0
     smo_reconstruct: bool = True
     ct_omega: float = 20.0
+    pd_kp: float | tuple[float, ...] | None = None
+    pd_kd: float | tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
-        if self.name not in CONTROLLERS:
-            raise ConfigError(
-                f"controller {self.name!r} is unknown; expected one of {', '.join(CONTROLLERS)}"
-            )
+        controller_entry(self.name)
         if self.velocity not in VELOCITY_SOURCES:
             raise ConfigError(
                 f"velocity={self.velocity!r} is unknown; expected one of "
@@ -86,10 +152,16 @@ class ControllerSpec:
             raise ConfigError(f"observer_model={self.observer_model!r} must be linear or model")
 
     @property
+    def entry(self) -> ControllerEntry:
+        return REGISTRY[self.name]
+
+    @property
     def label(self) -> str:
-        if self.name in STATE_FEEDBACK and self.velocity != "true":
+        entry = self.entry
+        if entry.state_feedback and self.velocity != "true":
             return f"{self.name}[{self.velocity}]"
-        if self.name in ("ofbsmc", "aofbsmc") and self.observer_model == "model":
+        if entry.family == "sliding-mode" and entry.output_feedback \
+                and self.observer_model == "model":
             return f"{self.name}[model]"
         return self.name
 
@@ -113,19 +185,28 @@ def make_controller(spec: ControllerSpec, robot, reference: Reference, dt: float
     """Build the controller ``spec`` describes on the controller's model ``robot``."""
     theta_hat: FloatArray | None = None if spec.theta_hat is None else np.asarray(spec.theta_hat)
     name = spec.name
+    entry = controller_entry(name)
     if name == "smo-asmc":
         return SMOAdaptiveController(robot, reference, dt, k_feedback=spec.smo_k_feedback,
                                      lam=spec.smo_lam, eta=spec.smo_eta, theta_hat=theta_hat,
                                      observer=spec.smo, tau_max=spec.tau_max,
                                      switching_gain=spec.smo_switch,
                                      reconstruct=spec.smo_reconstruct)
-    if name == "ct":
+    if entry.family == "model-based":
         model = robot if theta_hat is None else robot.with_theta(theta_hat, check=False)
-        return ComputedTorqueController(
-            model, reference, dt, omega=spec.ct_omega,
-            observer=make_velocity_source(spec.velocity, robot, dt, spec), tau_max=spec.tau_max)
-    adaptive = name in ("asmc", "aofbsmc")
-    output_feedback = name in ("ofbsmc", "aofbsmc")
+        observer = make_velocity_source(spec.velocity, robot, dt, spec)
+        if name == "ct":
+            return ComputedTorqueController(model, reference, dt, omega=spec.ct_omega,
+                                            observer=observer, tau_max=spec.tau_max)
+        # PD+: the same ω on the effective inertia at the reference's start, K_p = ω² m,
+        # K_d = 2ω m (critically damped per joint), unless given
+        m_eff = 1.0 / np.diag(np.linalg.inv(model.mass_matrix(reference(0.0)[0])))
+        w = spec.ct_omega
+        kp = w * w * m_eff if spec.pd_kp is None else spec.pd_kp
+        kd = 2.0 * w * m_eff if spec.pd_kd is None else spec.pd_kd
+        return ComputedTorqueController(model, reference, dt, kp=kp, kd=kd, variant="pd+",
+                                        observer=observer, tau_max=spec.tau_max)
+    adaptive, output_feedback = entry.adaptive, entry.output_feedback
     if output_feedback:
         if spec.observer_model == "model":
             theta_obs = robot.theta if spec.theta_observer is None else np.asarray(

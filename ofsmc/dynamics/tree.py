@@ -620,94 +620,131 @@ def aba_kin(parent, kind, axis, R, P, pi, g, armature, v, tau, out):
            np.empty(6), np.empty((n, 6)))
 
 
+@njit(cache=True, inline="always")
+def _to_child(R, P, i, w0, w1, w2, v0, v1, v2):
+    """A parent-frame motion (ω, v) in joint i's frame: (Rᵀω, Rᵀ(v + ω × p))."""
+    c0, c1, c2 = _cross(w0, w1, w2, P[i, 0], P[i, 1], P[i, 2])
+    t0, t1, t2 = v0 + c0, v1 + c1, v2 + c2
+    return (R[i, 0, 0] * w0 + R[i, 1, 0] * w1 + R[i, 2, 0] * w2,
+            R[i, 0, 1] * w0 + R[i, 1, 1] * w1 + R[i, 2, 1] * w2,
+            R[i, 0, 2] * w0 + R[i, 1, 2] * w1 + R[i, 2, 2] * w2,
+            R[i, 0, 0] * t0 + R[i, 1, 0] * t1 + R[i, 2, 0] * t2,
+            R[i, 0, 1] * t0 + R[i, 1, 1] * t1 + R[i, 2, 1] * t2,
+            R[i, 0, 2] * t0 + R[i, 1, 2] * t1 + R[i, 2, 2] * t2)
+
+
 @njit(cache=True)
 def aba_ws(parent, kind, axis, R, P, pi, g, armature, v, tau, out, V, C, Pa, U, IA, X, D, u,
            Ia, tmp, pa, Acc):
-    """:func:`aba_kin` in the caller's workspace (no allocation: the loop's form)."""
+    """:func:`aba_kin` in the caller's workspace (no allocation: the loop's form).
+
+    The articulated inertias move to the parent by 3×3 blocks: with X the motion transform
+    (R, p) and Ia = [[A, B], [Bᵀ, C]], XᵀIaX = [[A' + [p]×B'ᵀ − T[p]×, T], [Tᵀ, C']] where
+    A' = R A Rᵀ (likewise B', C') and T = B' + [p]×C'. (``X`` and ``tmp`` are scratch.)"""
     n = parent.size
+    S6 = X[0]
     for i in range(n):
-        _motion_transform(R, P, i, X[i])
         p = parent[i]
-        for r in range(6):
-            acc = 0.0
-            if p >= 0:
-                for c in range(6):
-                    acc += X[i, r, c] * V[p, c]
-            V[i, r] = acc
-        # c = V × (S q̇) with V before adding S q̇; then V += S q̇
+        if p >= 0:
+            w0, w1, w2, l0, l1, l2 = _to_child(R, P, i, V[p, 0], V[p, 1], V[p, 2], V[p, 3],
+                                               V[p, 4], V[p, 5])
+        else:
+            w0 = w1 = w2 = l0 = l1 = l2 = 0.0
         sx, sy, sz = axis[i, 0] * v[i], axis[i, 1] * v[i], axis[i, 2] * v[i]
         if kind[i] == 0:
-            x0, x1, x2 = _cross(V[i, 0], V[i, 1], V[i, 2], sx, sy, sz)
-            z0, z1, z2 = _cross(V[i, 3], V[i, 4], V[i, 5], sx, sy, sz)
+            x0, x1, x2 = _cross(w0, w1, w2, sx, sy, sz)
+            z0, z1, z2 = _cross(l0, l1, l2, sx, sy, sz)
             C[i, 0], C[i, 1], C[i, 2], C[i, 3], C[i, 4], C[i, 5] = x0, x1, x2, z0, z1, z2
-            V[i, 0] += sx
-            V[i, 1] += sy
-            V[i, 2] += sz
+            w0, w1, w2 = w0 + sx, w1 + sy, w2 + sz
         else:
-            y0, y1, y2 = _cross(V[i, 0], V[i, 1], V[i, 2], sx, sy, sz)
+            y0, y1, y2 = _cross(w0, w1, w2, sx, sy, sz)
             C[i, 0], C[i, 1], C[i, 2], C[i, 3], C[i, 4], C[i, 5] = 0.0, 0.0, 0.0, y0, y1, y2
-            V[i, 3] += sx
-            V[i, 4] += sy
-            V[i, 5] += sz
+            l0, l1, l2 = l0 + sx, l1 + sy, l2 + sz
+        V[i, 0], V[i, 1], V[i, 2], V[i, 3], V[i, 4], V[i, 5] = w0, w1, w2, l0, l1, l2
         _spatial_inertia(pi, i, IA[i])
-        # p^A = V ×* (I V)
-        h0, h1, h2, k0, k1, k2 = _inertia_times(pi, i, V[i, 0], V[i, 1], V[i, 2], V[i, 3],
-                                                V[i, 4], V[i, 5])
-        a0, a1, a2 = _cross(V[i, 0], V[i, 1], V[i, 2], h0, h1, h2)
-        b0, b1, b2 = _cross(V[i, 3], V[i, 4], V[i, 5], k0, k1, k2)
-        e0, e1, e2 = _cross(V[i, 0], V[i, 1], V[i, 2], k0, k1, k2)
+        h0, h1, h2, k0, k1, k2 = _inertia_times(pi, i, w0, w1, w2, l0, l1, l2)
+        a0, a1, a2 = _cross(w0, w1, w2, h0, h1, h2)
+        b0, b1, b2 = _cross(l0, l1, l2, k0, k1, k2)
+        e0, e1, e2 = _cross(w0, w1, w2, k0, k1, k2)
         Pa[i, 0], Pa[i, 1], Pa[i, 2] = a0 + b0, a1 + b1, a2 + b2
         Pa[i, 3], Pa[i, 4], Pa[i, 5] = e0, e1, e2
     for i in range(n - 1, -1, -1):
         off = 0 if kind[i] == 0 else 3
+        ax0, ax1, ax2 = axis[i, 0], axis[i, 1], axis[i, 2]
         for r in range(6):
-            U[i, r] = IA[i, r, off] * axis[i, 0] + IA[i, r, off + 1] * axis[i, 1] + \
-                IA[i, r, off + 2] * axis[i, 2]
-        D[i] = U[i, off] * axis[i, 0] + U[i, off + 1] * axis[i, 1] + U[i, off + 2] * axis[i, 2] \
-            + armature[i]
-        u[i] = tau[i] - (Pa[i, off] * axis[i, 0] + Pa[i, off + 1] * axis[i, 1]
-                         + Pa[i, off + 2] * axis[i, 2])
+            U[i, r] = IA[i, r, off] * ax0 + IA[i, r, off + 1] * ax1 + IA[i, r, off + 2] * ax2
+        D[i] = U[i, off] * ax0 + U[i, off + 1] * ax1 + U[i, off + 2] * ax2 + armature[i]
+        u[i] = tau[i] - (Pa[i, off] * ax0 + Pa[i, off + 1] * ax1 + Pa[i, off + 2] * ax2)
         p = parent[i]
         if p < 0:
             continue
         inv = 1.0 / D[i]
         for r in range(6):
-            for c in range(6):
-                Ia[r, c] = IA[i, r, c] - U[i, r] * U[i, c] * inv
+            for c in range(r, 6):
+                x = IA[i, r, c] - U[i, r] * U[i, c] * inv
+                Ia[r, c] = x
+                Ia[c, r] = x
         for r in range(6):
             acc = Pa[i, r] + U[i, r] * u[i] * inv
             for c in range(6):
                 acc += Ia[r, c] * C[i, c]
             pa[r] = acc
-        # IA_p += Xᵀ Ia X, pA_p += Xᵀ pa
-        for r in range(6):
-            for c in range(6):
-                acc = 0.0
-                for k in range(6):
-                    acc += Ia[r, k] * X[i, k, c]
-                tmp[r, c] = acc
-        for r in range(6):
-            for c in range(6):
-                acc = 0.0
-                for k in range(6):
-                    acc += X[i, k, r] * tmp[k, c]
-                IA[p, r, c] += acc
-            acc = 0.0
-            for k in range(6):
-                acc += X[i, k, r] * pa[k]
-            Pa[p, r] += acc
+        # blocks rotated to the parent's axes: A' = R A Rᵀ etc. (tmp rows 0–2: R·block)
+        for blk in range(3):
+            r0 = 0 if blk == 0 else (0 if blk == 1 else 3)
+            c0 = 0 if blk == 0 else 3
+            for r in range(3):
+                for c in range(3):
+                    tmp[r, c] = R[i, r, 0] * Ia[r0, c0 + c] + R[i, r, 1] * Ia[r0 + 1, c0 + c] \
+                        + R[i, r, 2] * Ia[r0 + 2, c0 + c]
+            for r in range(3):
+                for c in range(3):
+                    S6[(3 if blk == 2 else 0) + r, (0 if blk == 0 else 3) + c] = \
+                        tmp[r, 0] * R[i, c, 0] + tmp[r, 1] * R[i, c, 1] + \
+                        tmp[r, 2] * R[i, c, 2]
+        # S6 holds A' (top left), B' (top right), C' (bottom right); T = B' + [p]×C'
+        px, py, pz = P[i, 0], P[i, 1], P[i, 2]
+        for c in range(3):
+            c0_, c1_, c2_ = S6[3, 3 + c], S6[4, 3 + c], S6[5, 3 + c]  # column c of C'
+            k0_, k1_, k2_ = _cross(px, py, pz, c0_, c1_, c2_)
+            tmp[0, c] = S6[0, 3 + c] + k0_
+            tmp[1, c] = S6[1, 3 + c] + k1_
+            tmp[2, c] = S6[2, 3 + c] + k2_
+        for r in range(3):
+            for c in range(3):
+                # [p]× B'ᵀ: column c of B'ᵀ is row c of B'
+                b0_, b1_, b2_ = S6[c, 3], S6[c, 4], S6[c, 5]
+                kb = _cross(px, py, pz, b0_, b1_, b2_)[r]
+                # (T [p]×)[r, c] = Σ_k T[r, k] [p]×[k, c]; [p]× e_c = p × e_c
+                ec0 = 1.0 if c == 0 else 0.0
+                ec1 = 1.0 if c == 1 else 0.0
+                ec2 = 1.0 if c == 2 else 0.0
+                q0, q1, q2 = _cross(px, py, pz, ec0, ec1, ec2)
+                tk = tmp[r, 0] * q0 + tmp[r, 1] * q1 + tmp[r, 2] * q2
+                IA[p, r, c] += S6[r, c] + kb - tk
+                IA[p, r, 3 + c] += tmp[r, c]
+                IA[p, 3 + c, r] += tmp[r, c]
+                IA[p, 3 + r, 3 + c] += S6[3 + r, 3 + c]
+        # pA_p += Xᵀ pa = (R n + p × R f, R f)
+        rf0 = R[i, 0, 0] * pa[3] + R[i, 0, 1] * pa[4] + R[i, 0, 2] * pa[5]
+        rf1 = R[i, 1, 0] * pa[3] + R[i, 1, 1] * pa[4] + R[i, 1, 2] * pa[5]
+        rf2 = R[i, 2, 0] * pa[3] + R[i, 2, 1] * pa[4] + R[i, 2, 2] * pa[5]
+        m0, m1, m2 = _cross(px, py, pz, rf0, rf1, rf2)
+        Pa[p, 0] += R[i, 0, 0] * pa[0] + R[i, 0, 1] * pa[1] + R[i, 0, 2] * pa[2] + m0
+        Pa[p, 1] += R[i, 1, 0] * pa[0] + R[i, 1, 1] * pa[1] + R[i, 1, 2] * pa[2] + m1
+        Pa[p, 2] += R[i, 2, 0] * pa[0] + R[i, 2, 1] * pa[1] + R[i, 2, 2] * pa[2] + m2
+        Pa[p, 3] += rf0
+        Pa[p, 4] += rf1
+        Pa[p, 5] += rf2
     for i in range(n):
         p = parent[i]
-        for r in range(6):
-            acc = C[i, r]
-            if p >= 0:
-                for c in range(6):
-                    acc += X[i, r, c] * Acc[p, c]
-            else:  # base acceleration (0, −g) seen from joint i's frame
-                if r >= 3:
-                    for c in range(3):
-                        acc += X[i, r, 3 + c] * (-g[c])
-            Acc[i, r] = acc
+        if p >= 0:
+            b0, b1, b2, b3, b4, b5 = _to_child(R, P, i, Acc[p, 0], Acc[p, 1], Acc[p, 2],
+                                               Acc[p, 3], Acc[p, 4], Acc[p, 5])
+        else:  # base acceleration (0, −g)
+            b0, b1, b2, b3, b4, b5 = _to_child(R, P, i, 0.0, 0.0, 0.0, -g[0], -g[1], -g[2])
+        Acc[i, 0], Acc[i, 1], Acc[i, 2] = b0 + C[i, 0], b1 + C[i, 1], b2 + C[i, 2]
+        Acc[i, 3], Acc[i, 4], Acc[i, 5] = b3 + C[i, 3], b4 + C[i, 4], b5 + C[i, 5]
         off = 0 if kind[i] == 0 else 3
         ua = 0.0
         for r in range(6):

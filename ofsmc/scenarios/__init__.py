@@ -54,7 +54,7 @@ def default_scenario(robot: str, controller: str = "aofbsmc", *, velocity: str =
                            description="paper settings (Figs 7–11), smo-asmc")
         base = PAPER_SCENARIOS["fig4"]
         spec = replace(base.controller, name=controller, velocity=velocity)
-        if controller not in ("asmc", "aofbsmc", "smo-asmc"):
+        if not spec.entry.adaptive:
             spec = replace(spec, theta_hat=None)  # a fixed model: the URDF's, not θ̂(0) = 0
         return replace(base, name=f"{robot}-{spec.label}", controller=spec,
                        description=f"paper settings, {spec.label}")

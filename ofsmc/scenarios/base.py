@@ -335,12 +335,13 @@ def run_scenario(scn: Scenario, *, progress: Callable[[int, int], None] | None =
     """Run a scenario; the result's metadata holds the scenario and the design check."""
     plant, controller, sim = build(scn)
     meta: dict[str, Any] = {"scenario": scn.to_dict(), "scenario_name": scn.name}
-    if design and scn.controller.name in ("ofbsmc", "aofbsmc", "smc", "asmc"):
+    entry = scn.controller.entry
+    if design and entry.family == "sliding-mode":
         import warnings
 
         from ofsmc.control import design_check
 
-        obs = scn.controller.observer if scn.controller.name in ("ofbsmc", "aofbsmc") else None
+        obs = scn.controller.observer if entry.output_feedback else None
         gains = getattr(controller, "gains", scn.controller.gains)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")

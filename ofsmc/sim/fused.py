@@ -4,15 +4,16 @@ Pinocchio model (:mod:`ofsmc.dynamics.tree`).
 One compiled call runs a chunk of samples — sensor (the same seeded noise draws as the Pinocchio
 path, quantization, delay), velocity source (true, backward difference, Levant, the linear
 observer (9) exactly discretized), the law (SMC (3), ASMC (15)–(17), OFBSMC (8), AOFBSMC
-(21)–(22) or computed torque), torque saturation, RK4 plant with joint friction, logging and the
-divergence check — and Python only loops over chunks (about 1 % of the run each), so the progress
-bar and Ctrl-C still work. The laws are the same compiled functions the real-time
-:meth:`Controller.step <ofsmc.control.Controller.step>` runs (:mod:`ofsmc.control.kernels`,
-:mod:`ofsmc.observers.kernels`); only the dynamics differ (compiled RNEA instead of Pinocchio's
-calls), and they are checked against Pinocchio when the loop is built.
+(21)–(22), computed torque or PD+), torque saturation, RK4 plant with joint friction, logging
+and the divergence check — and Python only loops over chunks (about 1 % of the run each, at
+least 1000 samples), so the progress bar and Ctrl-C still work. The laws are the same compiled
+functions the real-time :meth:`Controller.step <ofsmc.control.Controller.step>` runs
+(:mod:`ofsmc.control.kernels`, :mod:`ofsmc.observers.kernels`); only the dynamics differ
+(compiled RNEA instead of Pinocchio's calls), and they are checked against Pinocchio when the
+loop is built.
 
-Which controllers run here: :func:`fused_support` says, with the reason when not (the
-model-based observer (26) and the sliding-mode observer (27)–(28) stay on the Pinocchio path).
+Which controllers run here: :func:`fused_support` says, with the reason when not (the model-
+based observer (26) and the sliding-mode observer (27)–(28) stay on the Pinocchio path).
 """
 
 from __future__ import annotations
@@ -49,8 +50,7 @@ def fused_support(controller) -> str:
     )
 
     if isinstance(controller, ComputedTorqueController):
-        if controller.variant != "ct":
-            return "PD+ runs on the Pinocchio path"
+        pass
     elif not isinstance(controller, SlidingModeController):
         return f"{controller.name} (the sliding-mode observer (27)–(28)) runs on the Pinocchio path"
     obs = controller.observer
@@ -98,7 +98,7 @@ def plan_fused(plant_robot, controller, cfg, sensor, q0, v0) -> FusedPlan:
     a["damp"], a["coul"], a["fric"] = plant[0], plant[1], plant[2]
     a["ctl_arm"] = ctl_tree.armature
     is_ct = isinstance(controller, ComputedTorqueController)
-    a["law"] = 1 if is_ct else 0
+    a["law"] = (1 if controller.variant == "ct" else 2) if is_ct else 0
     if is_ct:
         a["kp"], a["kd"] = controller.gains_pd()
         a["ct_pi"] = ctl_tree.pi
@@ -228,7 +228,9 @@ def run_fused(plan: FusedPlan, logs: dict, k0: int, k1: int) -> tuple[int, int]:
 def timed_chunks(plan: FusedPlan, logs: dict, n: int, progress=None):
     """Run the whole loop in chunks; returns ``(status, k_done, wall)``, or raises
     ``KeyboardInterrupt`` with ``.k_done`` set (the samples before it are logged)."""
-    every = max(1, n // 100)
+    # chunks of ~1 % of the run but at least 1000 samples: a call unpacks ~80 arguments
+    # (tens of µs), so finer chunks would cost more than the progress bar gains
+    every = max(1000, n // 100)
     status, k = run_fused(plan, logs, 0, min(1, n))  # the first call may compile or load
     wall0 = time.perf_counter()
     k_done = k
@@ -402,6 +404,15 @@ def _chunk(k0, k1, parent, kind, axis, rot, pos, g, plant_pi, plant_arm, damp, c
                                   project, new_theta)
                 for c in range(p):
                     theta[c] = new_theta[c]
+        elif law == 2:  # PD+: M̂ q̈_d + Ĉ(q, q̇) q̇_d + ĝ − K_p e1 − K_d e2
+            for i in range(n):
+                vr[i] = qd_d[i]
+                ar[i] = qdd_d[i]
+            T.slotine_li_ws(parent, kind, axis, R, Pm, ct_pi, g, vh, vr, ar, model_tau, Vw, Aw,
+                            Fw, ww, tw)
+            for i in range(n):
+                tau_cmd[i] = model_tau[i] + ctl_arm[i] * ar[i] - kp[i] * (qu[i] - qd[i]) \
+                    - kd[i] * (vh[i] - qd_d[i])
         else:  # computed torque: M̂(q)(q̈_d − K_d e2 − K_p e1) + Ĉ(q, q̇)q̇ + ĝ
             for i in range(n):
                 ar[i] = qdd_d[i] - kd[i] * (vh[i] - qd_d[i]) - kp[i] * (qu[i] - qd[i])
