@@ -29,6 +29,10 @@ def _add_model_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--repair-inertia", action="store_true",
                    help="move non-physical body inertias to the nearest physical ones (each "
                    "change is reported) instead of refusing the URDF")
+    p.add_argument("--path", choices=("auto", "pinocchio", "compiled"),
+                   help="simulation path: the fused compiled loop where supported (auto, the "
+                   "default), Pinocchio's calls every step, or compiled (an error if "
+                   "unsupported)")
 
 
 def _lock_option(text: str | None) -> tuple[str, ...] | None:
@@ -200,7 +204,7 @@ def _scenario_from_args(args: argparse.Namespace):
         scn = default_scenario(args.robot or "two_link_planar", args.controller or "aofbsmc",
                                velocity=args.velocity or "true", params=args.params)
     sim = scn.sim
-    for name in ("duration", "dt", "substeps", "seed"):
+    for name in ("duration", "dt", "substeps", "seed", "path"):
         if getattr(args, name) is not None:
             sim = replace(sim, **{name: getattr(args, name)})
     noise = sim.noise
@@ -415,7 +419,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
                      mismatch=_floats("mismatch", args.mismatch, _positive),
                      payload=_floats("payload", args.payload, _nonneg), duration=args.duration,
                      lock=_lock_option(args.lock), friction=args.friction,
-                     armature=args.armature, repair_inertia=args.repair_inertia)
+                     armature=args.armature, repair_inertia=args.repair_inertia,
+                     path=args.path or "auto")
     if args.scheduler:
         from ofsmc.bench.executors import check_address
 

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from ofsmc._files import atomic_write
-from ofsmc.bench.sweep import BenchRow, run_row
+from ofsmc.bench.sweep import BenchRow, run_batch, run_row
 from ofsmc.errors import ConfigError, OfsmcError
 
 __all__ = ["EXECUTORS", "RowCache", "run_rows"]
@@ -177,16 +177,33 @@ def run_rows(rows: Sequence[BenchRow], *, executor: str = "local", workers: int 
     return [results[i] for i in range(len(rows))]
 
 
+def batches(rows, todo, workers: int) -> list[list[int]]:
+    """The rows to run, grouped by robot (each group shares the robot's load in its worker),
+    large groups split so that every worker gets work: at most ``max(1, len(todo) //
+    (2 workers))`` rows per batch."""
+    size = max(1, len(todo) // (2 * workers))
+    groups: dict[str, list[int]] = {}
+    for i in todo:
+        groups.setdefault(rows[i].robot, []).append(i)
+    out = []
+    for group in groups.values():
+        out.extend(group[k:k + size] for k in range(0, len(group), size))
+    return out
+
+
 def _run_processes(rows, todo, workers, finish) -> None:
-    """A pool of ``workers`` processes; on Ctrl-C (or any error) the workers are terminated at
-    once: the rows they were running are not results and are not cached."""
+    """A pool of ``workers`` processes fed batches of one robot's rows; on Ctrl-C (or any
+    error) the workers are terminated at once: the rows they were running are not results and
+    are not cached."""
     import multiprocessing
 
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     pool = multiprocessing.get_context("fork").Pool(workers, initializer=_worker_init)
+    work = [(b, [rows[i] for i in b]) for b in batches(rows, todo, workers)]
     try:
-        for i, value in pool.imap_unordered(_indexed_row, [(i, rows[i]) for i in todo]):
-            finish(i, value)
+        for index, values in pool.imap_unordered(_indexed_batch, work):
+            for i, value in zip(index, values, strict=False):
+                finish(i, value)
         pool.close()
     except BaseException:
         pool.terminate()
@@ -195,9 +212,9 @@ def _run_processes(rows, todo, workers, finish) -> None:
         pool.join()
 
 
-def _indexed_row(item: tuple[int, BenchRow]) -> tuple[int, dict[str, Any]]:
-    i, row = item
-    return i, run_row(row)
+def _indexed_batch(item: tuple[list[int], list[BenchRow]]) -> tuple[list[int], list[dict]]:
+    index, batch = item
+    return index, run_batch(batch)
 
 
 def _run_dask(rows, todo, workers, scheduler, finish, connect_timeout) -> None:
@@ -219,10 +236,12 @@ def _run_dask(rows, todo, workers, scheduler, finish, connect_timeout) -> None:
         raise OfsmcError(f"cannot reach the Dask scheduler {scheduler!r}: {err}") from err
     try:
         client.run(_worker_init)
-        futures = client.map(run_row, [rows[i] for i in todo], pure=False)
-        index = {fut.key: i for fut, i in zip(futures, todo, strict=True)}
+        groups = batches(rows, todo, workers)
+        futures = client.map(run_batch, [[rows[i] for i in b] for b in groups], pure=False)
+        index = {fut.key: b for fut, b in zip(futures, groups, strict=True)}
         for fut in as_completed(futures):
-            finish(index[fut.key], fut.result())
+            for i, value in zip(index[fut.key], fut.result(), strict=False):
+                finish(i, value)
     finally:
         client.close()
         if cluster is not None:

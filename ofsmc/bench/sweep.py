@@ -36,6 +36,7 @@ __all__ = [
     "parse_controller",
     "robot_fingerprint",
     "robot_label",
+    "run_batch",
     "run_row",
 ]
 
@@ -79,9 +80,14 @@ class BenchRow:
     friction: bool = False
     armature: bool = False
     repair_inertia: bool = False
+    path: str = "auto"
 
     def __post_init__(self) -> None:
+        from ofsmc.sim.loop import PATHS
+
         parse_controller(self.controller)
+        if self.path not in PATHS:
+            raise ConfigError(f"path={self.path!r} must be one of {', '.join(PATHS)}")
         if self.lock is not None:
             object.__setattr__(self, "lock", tuple(self.lock))
         checks = ((self.duration > 0, "duration", "> 0"), (self.dt > 0, "dt", "> 0"),
@@ -167,7 +173,8 @@ def _mesh_path(name: str, base, package_dirs):
 def make_rows(robots, controllers, *, seeds: int = 1, noise=(0.0,), mismatch=(1.0,),
               payload=(0.0,), duration: float = 8.0, dt: float = 1e-3,
               lock: tuple[str, ...] | None = None, friction: bool = False,
-              armature: bool = False, repair_inertia: bool = False) -> list[BenchRow]:
+              armature: bool = False, repair_inertia: bool = False,
+              path: str = "auto") -> list[BenchRow]:
     """The full product, robot-major, after checking every robot name."""
     from ofsmc.robot.sources import known_robots
 
@@ -178,7 +185,7 @@ def make_rows(robots, controllers, *, seeds: int = 1, noise=(0.0,), mismatch=(1.
             raise ConfigError(f"unknown robot {robot!r}; expected one of "
                               f"{', '.join(known_robots())} or a URDF path")
     return [BenchRow(r, c, s, float(n), float(m), float(p), duration, dt, lock, friction,
-                     armature, repair_inertia)
+                     armature, repair_inertia, path)
             for r in robots for c in controllers for n in noise for m in mismatch
             for p in payload for s in range(seeds)]
 
@@ -198,19 +205,29 @@ def _scenario(row: BenchRow, *, limits: bool = True):
         spec = dataclasses.replace(spec, theta_hat=None)  # same start as every other robot
     noise = NoiseConfig()
     if row.noise > 0 and limits:
-        from ofsmc.robot import load_robot
+        from ofsmc.scenarios.base import scenario_robot
 
-        effort = load_robot(row.robot, lock=scn.lock_argument(),
-                            inertia="repair" if row.repair_inertia else "check").effort_limit
+        effort = scenario_robot(scn).effort_limit
         scale = np.where(np.isfinite(effort), effort / 300.0, 1.0)
         noise = NoiseConfig(sigma_q=row.noise * 1e-3,
                             sigma_tau=tuple(row.noise * 0.5 * scale))
     elif row.noise > 0:  # for the cache key: the level is in the row, the limits in the files
         noise = NoiseConfig(sigma_q=row.noise * 1e-3)
     sim = dataclasses.replace(scn.sim, duration=row.duration, dt=row.dt, seed=row.seed,
-                              noise=noise)
+                              noise=noise, path=row.path)
     return dataclasses.replace(scn, controller=spec, sim=sim, payload=row.payload,
                                name=f"{row.label}-{row.controller}")
+
+
+def run_batch(rows: list[BenchRow]) -> list[dict[str, Any]]:
+    """Run rows one after the other in this process (one robot's rows share its load and its
+    compiled tree): the unit of work the executors send to a worker."""
+    out = []
+    for row in rows:
+        out.append(run_row(row))
+        if out[-1]["status"] == "interrupted":
+            break
+    return out
 
 
 def run_row(row: BenchRow) -> dict[str, Any]:

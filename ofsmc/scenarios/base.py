@@ -23,7 +23,7 @@ from ofsmc.errors import ConfigError
 from ofsmc.reference import FilteredSquareWave, MinimumJerk, Reference, Sinusoid
 from ofsmc.sim import Result, SimConfig, simulate
 
-__all__ = ["ReferenceSpec", "Scenario", "build", "override", "run_scenario"]
+__all__ = ["ReferenceSpec", "Scenario", "build", "override", "run_scenario", "scenario_robot"]
 
 log = logging.getLogger(__name__)
 
@@ -292,14 +292,43 @@ def parse_value(text: str) -> Any:
     return _parse_as(text, int | float | bool | tuple[float, ...] | None | str)
 
 
+_ROBOTS: dict[tuple, Any] = {}
+
+
+def scenario_robot(scn: Scenario):
+    """The scenario's robot (its parameterization, locks and joint terms), loaded once per
+    process: a sweep runs many rows on one robot, and the load (with the compiled tree's check
+    against Pinocchio) costs tens of milliseconds. Keyed on the URDF's path, size and
+    modification time, so an edited file is loaded again; robots are never mutated (the plant's
+    truth and the estimates are copies, :meth:`~ofsmc.Robot.with_theta`)."""
+    from ofsmc.robot import load_robot
+    from ofsmc.robot.sources import resolve_source
+
+    src = resolve_source(scn.robot, ())
+    try:
+        st = src.urdf.stat()
+        ident = (str(src.urdf), st.st_size, st.st_mtime_ns)
+    except OSError:
+        ident = (str(src.urdf), None, None)
+    lock = scn.lock_argument()
+    key = (ident, scn.params, None if lock is None else repr(lock), scn.friction, scn.armature,
+           scn.repair_inertia)
+    robot = _ROBOTS.get(key)
+    if robot is None:
+        robot = load_robot(scn.robot, params=scn.params, lock=lock, friction=scn.friction,
+                           armature=scn.armature,
+                           inertia="repair" if scn.repair_inertia else "check")
+        if len(_ROBOTS) >= 32:
+            _ROBOTS.clear()
+        _ROBOTS[key] = robot
+    return robot
+
+
 def build(scn: Scenario):
     """Load the robots and build ``(plant, controller, sim_config)`` for a scenario."""
-    from ofsmc.robot import load_robot
     from ofsmc.scenarios.defaults import auto_spec
 
-    model = load_robot(scn.robot, params=scn.params, lock=scn.lock_argument(),
-                       friction=scn.friction, armature=scn.armature,
-                       inertia="repair" if scn.repair_inertia else "check")
+    model = scenario_robot(scn)
     theta_true = model.theta if scn.theta_true is None else np.asarray(scn.theta_true, float)
     plant = model.with_theta(theta_true) if scn.theta_true is not None else model
     if scn.payload:
