@@ -245,23 +245,26 @@ def _scenario_from_args(args: argparse.Namespace):
 
 
 class ProgressBar:
-    """A one-line text progress bar on stderr (only when stderr is a terminal, unless forced)."""
+    """A progress bar on stderr (tqdm), shown only when stderr is a terminal; called as
+    ``bar(done, total)``. ``unit`` names what is counted; ``scale`` turns counts into it."""
 
-    def __init__(self, label: str, total_time: float, *, force: bool = False) -> None:
-        self.label = label
-        self.total_time = total_time
-        self.enabled = force or sys.stderr.isatty()
+    def __init__(self, label: str, *, unit: str = "s", scale: float = 1.0) -> None:
+        self.label, self.unit, self.scale = label, unit, scale
+        self.enabled = sys.stderr.isatty()
+        self._bar = None
 
-    def __call__(self, k: int, n: int) -> None:
-        if not self.enabled or n == 0:
+    def __call__(self, done: int, total: int, *_: object) -> None:
+        if not self.enabled or total == 0:
             return
-        frac = k / n
-        bar = "#" * int(30 * frac) + "." * (30 - int(30 * frac))
-        sys.stderr.write(f"\r{self.label} [{bar}] {100 * frac:5.1f}% "
-                         f"t = {frac * self.total_time:6.2f} s")
-        if k >= n:
-            sys.stderr.write("\n")
-        sys.stderr.flush()
+        if self._bar is None:
+            from tqdm import tqdm
+
+            self._bar = tqdm(total=round(total * self.scale, 3), desc=self.label,
+                             unit=self.unit, file=sys.stderr, leave=True, dynamic_ncols=True)
+        self._bar.n = round(done * self.scale, 3)
+        self._bar.refresh()
+        if done >= total:
+            self._bar.close()
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -285,7 +288,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.plot is not None:
         plot_target = Path(args.plot) if args.plot else out.with_suffix(".png")
         check_writable(plot_target, what="--plot")
-    progress = None if args.json else ProgressBar(scn.name, scn.sim.duration)
+    progress = None if args.json else ProgressBar(
+        scn.name, unit="s", scale=scn.sim.duration / max(1, scn.sim.samples))
     result = run_scenario(scn, progress=progress)
     with deferred_interrupts("saving the result"):
         path = result.save(out)
@@ -320,7 +324,7 @@ def cmd_paper(args: argparse.Namespace) -> int:
     import time
 
     from ofsmc.scenarios.claims import CLAIM_RUNS
-    from ofsmc.scenarios.reproduce import write_paper
+    from ofsmc.viz.paper_figures import write_paper
 
     t0 = time.perf_counter()
     done = []
@@ -430,14 +434,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
         check_writable(args.csv, what="--csv")
     cache = RowCache(None if args.cache.lower() == "none" else args.cache)
-    bar = ProgressBar("bench", 1.0, force=False)
-
-    def progress(done: int, total: int, row: dict) -> None:
-        if bar.enabled:
-            sys.stderr.write(f"\rbench [{'#' * (30 * done // total):<30s}] {done}/{total} rows")
-            if done == total:
-                sys.stderr.write("\n")
-            sys.stderr.flush()
+    progress = ProgressBar("bench", unit="row")
 
     t0 = time.perf_counter()
     finished = [0]

@@ -131,7 +131,9 @@ class Scenario:
         return None if self.lock is None else lock_map(self.lock)
 
     def to_dict(self) -> dict[str, Any]:
-        return _plain(dataclasses.asdict(self))
+        from ofsmc._json import json_plain
+
+        return json_plain(dataclasses.asdict(self))
 
 
 def lock_map(items) -> list[str] | dict[str, float]:
@@ -164,18 +166,6 @@ def lock_map(items) -> list[str] | dict[str, float]:
     if not values:
         return names
     return {**dict.fromkeys(names, None), **values}  # type: ignore[dict-item]
-
-
-def _plain(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {k: _plain(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_plain(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    if isinstance(x, float) and not np.isfinite(x):
-        return str(x)
-    return x
 
 
 def override(obj: Any, path: str, value: Any) -> Any:

@@ -11,6 +11,8 @@ from typing import Any
 
 import numpy as np
 
+from ofsmc._json import as_floats
+
 __all__ = ["CLAIM_RUNS", "Claim", "claims_markdown", "evaluate_claims", "switching_authority"]
 
 
@@ -248,7 +250,7 @@ def claim_printed(printed_w, printed_w_fine, no_v, no_v_fine, printed_v, printed
 def claim_7(fig1) -> Claim:
     s = fig1.signals
     V = s["V"]
-    tmax = np.array([np.inf if x is None else x for x in fig1.meta["tau_max"]])
+    tmax = as_floats(fig1.meta["tau_max"])
     sat = np.any(np.abs(s["tau_cmd"]) >= tmax, axis=1)
     free = ~(sat[:-1] | sat[1:])
     dV = np.diff(V)

@@ -285,7 +285,7 @@ def simulate(plant_robot, controller: Controller, config: SimConfig | None = Non
         V = lyapunov(plant_robot, controller, signals_out)
         if V is not None:
             signals_out["V"] = V
-        tau_max = [None if not np.isfinite(x) else float(x) for x in controller.limit.tau_max]
+        tau_max = [float(x) for x in controller.limit.tau_max]  # inf: no limit
         info = {
             "robot": plant_robot.name,
             "robot_source": str(plant_robot.source.urdf),

@@ -6,6 +6,8 @@ from typing import Any
 
 import numpy as np
 
+from ofsmc._json import as_floats
+
 __all__ = ["DEFAULT_TRANSIENT", "compute_metrics"]
 
 DEFAULT_TRANSIENT = 1.0  # [s]
@@ -56,7 +58,7 @@ def compute_metrics(result, transient: float | None = None) -> dict[str, Any]:
     if "v_hat" in s:
         out["rms_velocity_error"] = _rms(s["v_hat"] - s["v"])
     if "tau_max" in result.meta and result.meta["tau_max"] is not None:
-        tmax = np.asarray([np.inf if x is None else x for x in result.meta["tau_max"]])
+        tmax = as_floats(result.meta["tau_max"])
         out["saturated_fraction"] = np.mean(np.abs(s["tau_cmd"]) > tmax, axis=0).tolist()
     else:
         out["saturated_fraction"] = [0.0] * tau.shape[1]

@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from ofsmc._files import atomic_write
+from ofsmc._json import json_plain
 from ofsmc._validation import FloatArray
 from ofsmc.errors import ResultFileError
 
@@ -80,8 +81,9 @@ class Result:
         path = Path(path)
         if path.suffix != ".npz":
             path = path.with_name(path.name + ".npz")
-        header = {"format": FORMAT, "version": FORMAT_VERSION, "status": self.status,
-                  "t_end": self.t_end, "message": self.message, "meta": self.meta}
+        header = json_plain({"format": FORMAT, "version": FORMAT_VERSION,
+                             "status": self.status, "t_end": self.t_end,
+                             "message": self.message, "meta": self.meta})
         arrays = {k: np.ascontiguousarray(v) for k, v in self.signals.items()}
         arrays["__ofsmc__"] = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
         return atomic_write(path, lambda fh: np.savez(fh, **arrays))

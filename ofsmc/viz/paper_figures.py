@@ -2,10 +2,17 @@
 
 from __future__ import annotations
 
+import json
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from ofsmc._files import atomic_write
+from ofsmc._signals import deferred_interrupts
+from ofsmc.scenarios.claims import claims_markdown, evaluate_claims
+from ofsmc.scenarios.reproduce import run_paper_scenarios
 from ofsmc.viz.plots import figure, save_figure
 
 __all__ = [
@@ -15,6 +22,7 @@ __all__ = [
     "observer_comparison_figure",
     "smo_figure",
     "tracking_figure",
+    "write_paper",
 ]
 
 PAPER_CAPTIONS = {
@@ -150,3 +158,45 @@ def smo_figure(res, which: str, path: str | Path, title: str) -> Path:
     fig.suptitle(title + _status(res), fontsize=10)
     fig.tight_layout()
     return save_figure(fig, path)
+
+
+def write_paper(out: str | Path, *, duration: float | None = None, save_results: bool = True,
+                report: Callable[[str, Any, float], None] | None = None) -> dict[str, Any]:
+    """Write ``fig1.png`` … ``fig11.png``, ``eps.png`` (the ε = 0.05 finding), ``claims.json``,
+    ``claims.md`` (and the result files)
+    to ``out``; return ``{"figures": [...], "claims": [...], "runs": {...}}``."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    runs = run_paper_scenarios(duration=duration, report=report)
+    stopped = [name for name, res in runs.items() if res.status == "interrupted"]
+    if stopped:  # never draw or judge from a truncated run
+        if save_results:
+            with deferred_interrupts("saving the finished runs"):
+                for name, res in runs.items():
+                    res.save(out / "runs" / f"{name}.npz")
+        raise KeyboardInterrupt(f"{stopped[0]} was interrupted")
+    figs = []
+    for fig in ("fig1", "fig3", "fig4", "fig5"):
+        figs.append(tracking_figure(runs[fig], out / f"{fig}.png",
+                                    f"Fig. {fig[3:]}: {PAPER_CAPTIONS[fig]}"))
+    figs.append(disturbance_figure(runs["fig3"], out / "fig2.png",
+                                   f"Fig. 2: {PAPER_CAPTIONS['fig2']}"))
+    figs.append(observer_comparison_figure(runs["fig6"], runs["fig6-model-4"],
+                                           runs["fig6-model-0"], out / "fig6.png",
+                                           f"Fig. 6: {PAPER_CAPTIONS['fig6']}"))
+    for k in range(7, 12):
+        name = f"fig{k}"
+        figs.append(smo_figure(runs["fig7"], name, out / f"{name}.png",
+                               f"Fig. {k}: {PAPER_CAPTIONS[name]}"))
+    figs.append(epsilon_figure(runs["eps-0.05"], runs["eps-0.05-nolimit"], runs["fig4"],
+                               out / "eps.png", "The paper's observer ε = 0.05 vs ε = 0.01 "
+                               "(AOFBSMC, no noise)"))
+    claims = evaluate_claims(runs)
+    atomic_write(out / "claims.json",
+                      json.dumps([{"id": c.id, "claim": c.claim, "measured": c.measured,
+                                   "holds": c.holds} for c in claims], indent=2) + "\n")
+    atomic_write(out / "claims.md", claims_markdown(claims))
+    if save_results:
+        for name, res in runs.items():
+            res.save(out / "runs" / f"{name}.npz")
+    return {"figures": sorted(str(p) for p in figs), "claims": claims, "runs": runs}
