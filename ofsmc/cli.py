@@ -260,7 +260,7 @@ class ProgressBar:
             from tqdm import tqdm
 
             self._bar = tqdm(total=round(total * self.scale, 3), desc=self.label,
-                             unit=self.unit, file=sys.stderr, leave=True, dynamic_ncols=True)
+                             unit=self.unit, file=sys.stderr, leave=True)
         self._bar.n = round(done * self.scale, 3)
         self._bar.refresh()
         if done >= total:

@@ -81,3 +81,32 @@ def test_robots_and_info(capsys) -> None:
     assert info["nv"] == 7 and info["theta_size"] == 70 and len(info["effort_limit"]) == 7
     assert main(["info", "kinova"]) == 0
     assert "j2s6s200_joint_1" in capsys.readouterr().out
+
+
+def test_progress_bar_on_a_terminal() -> None:
+    """The run's tqdm bar is drawn on a terminal (a pseudo-terminal of 100 columns here)."""
+    import fcntl
+    import os
+    import pty
+    import struct
+    import sys
+    import termios
+
+    code = ("from ofsmc.cli import ProgressBar; b = ProgressBar('run', unit='s', scale=0.001); "
+            "[b(k, 1000) for k in range(0, 1001, 250)]")
+    pid, fd = pty.fork()
+    if pid == 0:  # pragma: no cover - the child
+        os.execv(sys.executable, [sys.executable, "-c", code])
+    fcntl.ioctl(fd, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 100, 0, 0))
+    out = b""
+    while True:
+        try:
+            chunk = os.read(fd, 4096)
+        except OSError:
+            break
+        if not chunk:
+            break
+        out += chunk
+    os.waitpid(pid, 0)
+    text = out.decode(errors="replace")
+    assert "run: 100%" in text and "1.0/1.0" in text
