@@ -9,7 +9,6 @@ r"""Model-based baselines: computed torque and PD+.
 from __future__ import annotations
 
 import numpy as np
-import pinocchio as pin
 
 from ofsmc._validation import FloatArray, broadcast_vector, require_positive
 from ofsmc.control.base import Controller
@@ -56,7 +55,7 @@ class ComputedTorqueController(Controller):
         r = self.robot
         if self.variant == "ct":
             a = qdd_d - self._kd * e2 - self._kp * e1
-            tau = pin.rnea(r.model, r.data, r._to_pin(q_meas), v, a).copy()
+            tau = r.inverse_dynamics(q_meas, v, a)
         else:
-            tau = r._slotine_li_torque(q_meas, v, qd_d, qdd_d) - self._kp * e1 - self._kd * e2
+            tau = r.slotine_li_torque(q_meas, v, qd_d, qdd_d) - self._kp * e1 - self._kd * e2
         return np.asarray(tau)

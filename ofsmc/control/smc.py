@@ -131,7 +131,6 @@ class SlidingModeController(Controller):
         self._inv_phi = 1.0 / self._phi
         n = robot.nv
         self._vr, self._ar, self._w1, self._w2 = (np.empty(n) for _ in range(4))
-        self._no_known = np.zeros(n)
         p = robot.parameterization.size
         self.theta0 = (
             robot.theta.copy() if theta_hat is None else as_vector("theta_hat", theta_hat, p)
@@ -161,12 +160,7 @@ class SlidingModeController(Controller):
         kernels.sliding_pre(q, v, qd, qd_d, qdd_d, self._lam, S, self._vr, self._ar, self._w1,
                             self._w2)
         robot = self.robot
-        y_full = robot._full_regressor_w(q_meas, self._w1, self._w2, self._ar)
-        par = robot.parameterization
-        Y = par.regressor(y_full, v, self._ar)
-        known = robot._known(y_full, self._ar)
-        if known is None:
-            known = self._no_known
+        Y, known = robot.regressor_and_known(q_meas, v, self._vr, self._ar)
         theta = self.theta_hat
         tau = np.empty(q.size)
         kernels.smc_torque(Y, theta, known, S, self._kfb, self._ksw, self._inv_phi, tau)

@@ -159,5 +159,5 @@ class ModelBasedObserver(LinearObserver):
 
     def input(self, tau: FloatArray) -> None:
         q_hat, v_hat, ref = self._last
-        acc = self.model._forward_dynamics(q_hat, v_hat, tau)
+        acc = self.model.forward_dynamics(q_hat, v_hat, tau)
         self._f_held = acc if ref is None else acc - ref.qdd

@@ -515,6 +515,25 @@ class Robot:
         other.theta = theta.copy()
         return other
 
+    def with_payload(self, mass: float) -> Robot:
+        """The same robot with ``mass`` [kg] added at the last body's centre of mass (a payload
+        the controller's model does not know; θ keeps its meaning)."""
+        from ofsmc._validation import require_positive
+
+        require_positive("payload mass", mass)
+        model = self.model.copy()
+        j = model.njoints - 1
+        inertia = model.inertias[j]
+        model.inertias[j] = inertia + pin.Inertia(float(mass), inertia.lever, np.zeros((3, 3)))
+        return Robot(model, self.source, params=self.parameterization, lock=self.locked,
+                     visual_factory=self._visual_factory)
+
+    @property
+    def config_is_angles(self) -> bool:
+        """Whether Pinocchio's configuration is the joint angles themselves (nq = nv; not with
+        continuous joints, whose configuration is (cos, sin))."""
+        return self._config_is_angles
+
     def with_parameterization(
         self, params: str, *, payload_body: str | None = None, base_seed: int = 0,
         joint_terms: tuple[str, ...] = (),

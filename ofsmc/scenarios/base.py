@@ -322,7 +322,7 @@ def build(scn: Scenario):
     theta_true = model.theta if scn.theta_true is None else np.asarray(scn.theta_true, float)
     plant = model.with_theta(theta_true) if scn.theta_true is not None else model
     if scn.payload:
-        plant = _with_payload(plant, scn.payload)
+        plant = plant.with_payload(scn.payload)
     spec, amplitude, offset = (scn.controller, 1.0, 0.0)
     if scn.auto:
         spec, amplitude, offset = auto_spec(model, scn.controller, scn.reference)
@@ -332,21 +332,6 @@ def build(scn: Scenario):
     # the controller's model carries the structure; θ̂ comes from the spec (default: the URDF's)
     controller = make_controller(spec, model, reference, scn.sim.dt)
     return plant, controller, scn.sim
-
-
-def _with_payload(robot, mass: float):
-    """The plant with ``mass`` [kg] added at the last body's centre of mass."""
-    import pinocchio as pin
-
-    from ofsmc.robot.model import Robot
-
-    model = robot.model.copy()
-    j = model.njoints - 1
-    inertia = model.inertias[j]
-    model.inertias[j] = inertia + pin.Inertia(mass, inertia.lever, np.zeros((3, 3)))
-    out = Robot(model, robot.source, params=robot.parameterization, lock=robot.locked,
-                visual_factory=robot._visual_factory)
-    return out
 
 
 def run_scenario(scn: Scenario, *, progress: Callable[[int, int], None] | None = None,

@@ -96,7 +96,7 @@ class Plant:
         self.robot = robot
         self.nv = robot.nv
         self._model, self._data = robot.model, robot.data
-        self._angles = robot._config_is_angles
+        self._angles = robot.config_is_angles
         # joint friction of the truth (URDF <dynamics> or set by with_theta); aba ignores it
         self._damping = np.asarray(robot.model.damping, dtype=float).copy()
         self._coulomb = np.asarray(robot.model.friction, dtype=float).copy()
@@ -122,7 +122,7 @@ class Plant:
         return self._friction
 
     def accel(self, q: FloatArray, v: FloatArray, tau: FloatArray) -> FloatArray:
-        qp = q if self._angles else self.robot._to_pin(q)
+        qp = q if self._angles else self.robot.configuration(q)
         if self._friction:
             net = np.empty(self.nv)
             minus_friction(tau, v, self._damping, self._coulomb, COULOMB_VELOCITY, net)
@@ -154,7 +154,7 @@ class Plant:
 
     def energy(self, q: FloatArray, v: FloatArray) -> float:
         """Kinetic plus potential energy [J]."""
-        qp = self.robot._to_pin(q)
+        qp = self.robot.configuration(q)
         return float(pin.computeKineticEnergy(self._model, self._data, qp, v)
                      + pin.computePotentialEnergy(self._model, self._data, qp))
 
