@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -42,6 +43,18 @@ def as_vector(name: str, value: ArrayLike, size: int, *,
 def _describe(value: Any) -> str:
     text = repr(value)
     return f"{type(value).__name__} {text[:60]}{'…' if len(text) > 60 else ''}"
+
+
+def max_abs(x: FloatArray) -> float:
+    """``max |x_i|`` of a finite float vector, without NumPy's reduction machinery (a few µs
+    per call at this size)."""
+    return max(-float(x.min()), float(x.max()))
+
+
+def finite_sq(x: FloatArray) -> bool:
+    """Whether ``x`` is finite (and below 1e154: its square must not overflow), in one dot
+    product."""
+    return math.isfinite(float(x @ x))
 
 
 def broadcast_vector(name: str, value: ArrayLike, size: int) -> FloatArray:

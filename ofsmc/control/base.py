@@ -7,7 +7,7 @@ from abc import ABC, abstractmethod
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ofsmc._validation import FloatArray, as_vector
+from ofsmc._validation import FloatArray, as_vector, finite_sq, max_abs
 from ofsmc.control.shared import TorqueLimit
 from ofsmc.errors import ConfigError, MeasurementError
 from ofsmc.observers.base import Observer, ReferenceSample
@@ -110,12 +110,12 @@ class Controller(ABC):
             )
         nv = self.robot.nv
         q_measured = as_vector("q_measured", q_measured, nv, error=MeasurementError)
-        if np.max(np.abs(q_measured)) > self.max_position:
+        if max_abs(q_measured) > self.max_position:
             raise MeasurementError(f"q_measured={q_measured} is beyond the plausible range "
                                    f"|q| ≤ {self.max_position:g} (max_position)")
         if v_measured is not None:
             v_measured = as_vector("v_measured", v_measured, nv, error=MeasurementError)
-            if np.max(np.abs(v_measured)) > self.max_velocity:
+            if max_abs(v_measured) > self.max_velocity:
                 raise MeasurementError(f"v_measured={v_measured} is beyond the plausible range "
                                        f"|q̇| ≤ {self.max_velocity:g} (max_velocity)")
         elif self.observer is None:
@@ -126,7 +126,7 @@ class Controller(ABC):
         except BaseException:
             self._restore(saved)
             raise
-        if not (np.all(np.isfinite(self.signals["tau_cmd"])) and self._state_is_finite()):
+        if not (finite_sq(self.signals["tau_cmd"]) and self._state_is_finite()):
             self._restore(saved)
             raise MeasurementError(
                 f"{self.name}: the sample at t={t:g} s (q_measured={q_measured}) gives a "
@@ -154,7 +154,7 @@ class Controller(ABC):
 
     def _state_is_finite(self) -> bool:
         theta = getattr(self, "theta_hat", None)
-        if theta is not None and not np.all(np.isfinite(theta)):
+        if theta is not None and not finite_sq(theta):
             return False
         return self.observer is None or self.observer.is_finite()
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from typing import NamedTuple
 
@@ -67,11 +68,16 @@ class Observer(ABC):
             raise ConfigError(f"{type(self).__name__}: call reset(q0) before the first update()")
         return self._update(as_vector("q_meas", q_meas, self.nv, error=MeasurementError), ref)
 
+    def state_arrays(self) -> tuple[FloatArray, ...]:
+        """The arrays that carry the observer's state from one sample to the next (what a
+        non-finite step would poison); subclasses list theirs."""
+        return ()
+
     def is_finite(self) -> bool:
-        """Whether every array of the observer's state is finite (checked after each step)."""
-        for value in self.__dict__.values():
-            if isinstance(value, np.ndarray) and value.dtype.kind == "f" \
-                    and not np.all(np.isfinite(value)):
+        """Whether the observer's state is finite (checked after each controller step; a state
+        beyond 1e154 counts as non-finite: it overflows the check's square)."""
+        for value in self.state_arrays():
+            if value is not None and not math.isfinite(float(value.ravel() @ value.ravel())):
                 return False
         return True
 

@@ -37,6 +37,9 @@ class BackwardDifference(Observer):
         self._prev: FloatArray | None = None
         self._v0 = zeros_if_none(v0, self.nv)
 
+    def state_arrays(self) -> tuple[FloatArray, ...]:
+        return (self._v0,) if self._prev is None else (self._prev, self._v0)
+
     def _update(
         self, q_meas: FloatArray, ref: ReferenceSample | None = None
     ) -> tuple[FloatArray, FloatArray]:
@@ -112,3 +115,6 @@ class LevantDifferentiator(Observer):
 
     def state(self) -> dict[str, FloatArray]:
         return {"z0": self._z0.copy(), "z1": self._z1.copy()}
+
+    def state_arrays(self) -> tuple[FloatArray, ...]:
+        return (self._z0, self._z1) if self._held is None else (self._z0, self._z1, self._held)

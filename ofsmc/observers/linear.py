@@ -131,6 +131,9 @@ class LinearObserver(Observer):
         self._last = (q_hat, v_hat, ref)
         return q_hat, v_hat
 
+    def state_arrays(self) -> tuple[FloatArray, ...]:
+        return tuple(x for x in (self._x, self._e1_held, self._f_held) if x is not None)
+
     @property
     def e_hat(self) -> tuple[FloatArray, FloatArray]:
         """The error-coordinate estimates ``(ê1, ê2)`` (copies)."""

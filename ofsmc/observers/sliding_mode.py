@@ -146,3 +146,6 @@ class SlidingModeObserver(Observer):
 
     def state(self) -> dict[str, FloatArray]:
         return {"e_tilde": self.e_tilde.copy(), "v_comp": self.v_comp.copy()}
+
+    def state_arrays(self) -> tuple[FloatArray, ...]:
+        return (self.q1, self.q2)
