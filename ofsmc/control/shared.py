@@ -99,9 +99,15 @@ class SmoothProjection:
         return out
 
     def step(self, theta: FloatArray, psi: FloatArray, dt: float) -> FloatArray:
-        """One Euler step of ``θ̇ = Proj(θ, Ψ)``, kept in ``[a − δ, b + δ]``."""
-        new = theta + dt * self.rate(theta, psi)
-        return np.minimum(np.maximum(new, self._floor), self._ceil)
+        """One Euler step of ``θ̇ = Proj(θ, Ψ)``, kept in ``[a − δ, b + δ]``: the compiled
+        update every adaptive controller and the fused loop run
+        (:func:`~ofsmc.control.kernels.adaptation_update` with Γ = 1 and ``g = −Ψ``)."""
+        theta = np.ascontiguousarray(theta, dtype=float)
+        psi = np.ascontiguousarray(psi, dtype=float)
+        out = np.empty_like(theta)
+        kernels.adaptation_update(theta, -psi, np.ones(theta.size), self.lower, self.upper,
+                                  self._inv_delta, self._floor, self._ceil, float(dt), True, out)
+        return out
 
 
 class GradientAdaptation:

@@ -22,6 +22,7 @@ import numpy as np
 
 from ofsmc._validation import FloatArray, broadcast_vector, require_positive
 from ofsmc.observers.base import Observer, ReferenceSample, zeros_if_none
+from ofsmc.observers.kernels import backward_difference, levant_update
 
 __all__ = ["BackwardDifference", "LevantConfig", "LevantDifferentiator"]
 
@@ -44,10 +45,11 @@ class BackwardDifference(Observer):
         self, q_meas: FloatArray, ref: ReferenceSample | None = None
     ) -> tuple[FloatArray, FloatArray]:
         if self._prev is None:
-            v = self._v0
+            v, prev = self._v0, q_meas.copy()
         else:
-            v = (q_meas - self._prev) / self.dt
-        self._prev = q_meas.copy()
+            v, prev = np.empty(self.nv), self._prev.copy()
+            backward_difference(q_meas, prev, self.dt, v)
+        self._prev = prev
         return q_meas.copy(), v
 
 
@@ -102,13 +104,9 @@ class LevantDifferentiator(Observer):
         self, q_meas: FloatArray, ref: ReferenceSample | None = None
     ) -> tuple[FloatArray, FloatArray]:
         if self._held is not None:  # propagate over the last sample with the held measurement
-            f, h, k0, k1 = self._held, self._h, self._k0, self._k1
-            z0, z1 = self._z0, self._z1
-            for _ in range(self.config.substeps):
-                d = z0 - f
-                sgn = np.sign(d)
-                z0 = z0 + h * (-k1 * np.sqrt(np.abs(d)) * sgn + z1)
-                z1 = z1 - h * k0 * sgn
+            z0, z1 = self._z0.copy(), self._z1.copy()  # new arrays: the state is never mutated
+            levant_update(z0, z1, self._held, self._k0, self._k1, self._h,
+                          int(self.config.substeps))
             self._z0, self._z1 = z0, z1
         self._held = np.asarray(q_meas, dtype=float).copy()
         return self._z0.copy(), self._z1.copy()

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import math
+
 from numba import njit
 
-__all__ = ["propagate_and_read"]
+__all__ = ["backward_difference", "levant_update", "propagate_and_read"]
 
 
 @njit(cache=True)
@@ -34,3 +36,25 @@ def propagate_and_read(x, Ad, Bd, e1_held, Fd, f_held, propagate, with_f, q_meas
         e1[i] = q_meas[i] - qd[i]
         q_hat[i] = x_out[i] + qd[i]
         v_hat[i] = x_out[n + i] + qd_d[i]
+
+
+@njit(cache=True)
+def backward_difference(q_meas, prev, dt, out):
+    """``out = (q_k − q_{k−1}) / dt``, then ``prev ← q_k``."""
+    for i in range(q_meas.size):
+        out[i] = (q_meas[i] - prev[i]) / dt
+        prev[i] = q_meas[i]
+
+
+@njit(cache=True)
+def levant_update(z0, z1, held, k0, k1, h, substeps):
+    r"""Levant's differentiator over one sample against the held measurement f, in place:
+    ``substeps`` explicit-Euler steps of :math:`\dot z_0 = -k_1 |z_0 - f|^{1/2}
+    \mathrm{sgn}(z_0 - f) + z_1`, :math:`\dot z_1 = -k_0\,\mathrm{sgn}(z_0 - f)`."""
+    for _ in range(substeps):
+        for i in range(z0.size):
+            d = z0[i] - held[i]
+            sg = 1.0 if d > 0 else (-1.0 if d < 0 else 0.0)
+            nz0 = z0[i] + h * (-k1[i] * math.sqrt(abs(d)) * sg + z1[i])
+            z1[i] = z1[i] - h * k0[i] * sg
+            z0[i] = nz0

@@ -27,7 +27,7 @@ from numba import njit
 
 from ofsmc.control.kernels import adaptation_update, clip_into, sliding_pre, smc_feedback
 from ofsmc.dynamics import tree as T
-from ofsmc.observers.kernels import propagate_and_read
+from ofsmc.observers.kernels import backward_difference, levant_update, propagate_and_read
 from ofsmc.robot.params import COULOMB_VELOCITY
 
 __all__ = ["FusedPlan", "fused_support", "plan_fused", "run_fused"]
@@ -327,10 +327,14 @@ def _chunk(k0, k1, parent, kind, axis, rot, pos, g, plant_pi, plant_arm, damp, c
                 qh[i] = qm[i]
                 vh[i] = v[i]
         elif vel == 1:  # backward difference
+            if flags[1] == 0:
+                for i in range(n):
+                    vh[i] = vd0[i]
+                    prev[i] = qm[i]
+            else:
+                backward_difference(qm, prev, dt, vh)
             for i in range(n):
                 qh[i] = qm[i]
-                vh[i] = vd0[i] if flags[1] == 0 else (qm[i] - prev[i]) / dt
-                prev[i] = qm[i]
             flags[1] = 1
         elif vel == 2:  # linear observer (9), exact ZOH
             propagate_and_read(x, Ad, Bd, held, Fd, zero, flags[1] == 1, False, qm, qd, qd_d,
@@ -342,13 +346,7 @@ def _chunk(k0, k1, parent, kind, axis, rot, pos, g, plant_pi, plant_arm, damp, c
             flags[1] = 1
         else:  # Levant, Euler substeps against the held measurement
             if flags[1] == 1:
-                for _ in range(lev_sub):
-                    for i in range(n):
-                        d = z0[i] - held[i]
-                        sg = 1.0 if d > 0 else (-1.0 if d < 0 else 0.0)
-                        nz0 = z0[i] + lev_h * (-lev_k1[i] * math.sqrt(abs(d)) * sg + z1[i])
-                        z1[i] = z1[i] - lev_h * lev_k0[i] * sg
-                        z0[i] = nz0
+                levant_update(z0, z1, held, lev_k0, lev_k1, lev_h, lev_sub)
             for i in range(n):
                 held[i] = qm[i]
                 qh[i] = z0[i]
