@@ -85,57 +85,53 @@ class CompiledTree:
 
     # ------------------------------------------------------------------ Python entry points
 
+    def _pi(self, pi) -> np.ndarray:
+        return self.pi if pi is None else np.ascontiguousarray(pi, dtype=float)
+
+    def _at(self, q) -> tuple:
+        """The tree's arrays with the joint transforms at ``q``: the ``*_kin`` functions' head."""
+        R, P = np.empty((self.n, 3, 3)), np.empty((self.n, 3))
+        joint_transforms(self.parent, self.kind, self.axis, self.rot, self.pos, _vec(q), R, P)
+        return self.parent, self.kind, self.axis, R, P
+
     def rnea(self, q, v, a, pi=None, gravity: bool = True) -> FloatArray:
         """``M a + C(q, v) v + g`` with parameters ``pi`` (default the model's)."""
         out = np.empty(self.n)
         g = self.gravity if gravity else np.zeros(3)
-        rnea(self.parent, self.kind, self.axis, self.rot, self.pos,
-             self.pi if pi is None else np.ascontiguousarray(pi, dtype=float), g,
-             np.ascontiguousarray(q, float), np.ascontiguousarray(v, float),
-             np.ascontiguousarray(a, float), out)
+        rnea_kin(*self._at(q), self._pi(pi), g, _vec(v), _vec(a), out)
         return out + self.armature * np.asarray(a, dtype=float)
 
     def mass_matrix(self, q, pi=None) -> FloatArray:
         M = np.empty((self.n, self.n))
-        mass_matrix(self.parent, self.kind, self.axis, self.rot, self.pos,
-                    self.pi if pi is None else np.ascontiguousarray(pi, dtype=float),
-                    self.armature, np.ascontiguousarray(q, float), M)
+        mass_matrix_kin(*self._at(q), self._pi(pi), self.armature, M)
         return M
 
     def forward_dynamics(self, q, v, tau, pi=None) -> FloatArray:
         """Joint accelerations by the articulated-body algorithm (what the fused loop runs)."""
         out = np.empty(self.n)
-        aba(self.parent, self.kind, self.axis, self.rot, self.pos,
-            self.pi if pi is None else np.ascontiguousarray(pi, dtype=float),
-            self.gravity, self.armature, np.ascontiguousarray(q, float),
-            np.ascontiguousarray(v, float), np.ascontiguousarray(tau, float), out)
+        aba_kin(*self._at(q), self._pi(pi), self.gravity, self.armature, _vec(v), _vec(tau),
+                out)
         return out
 
     def forward_dynamics_cholesky(self, q, v, tau, pi=None) -> FloatArray:
         """Joint accelerations by a Cholesky solve of M a = τ − b (a second, independent way)."""
         out = np.empty(self.n)
-        forward_dynamics(self.parent, self.kind, self.axis, self.rot, self.pos,
-                         self.pi if pi is None else np.ascontiguousarray(pi, dtype=float),
-                         self.gravity, self.armature, np.ascontiguousarray(q, float),
-                         np.ascontiguousarray(v, float), np.ascontiguousarray(tau, float), out)
+        forward_dynamics_kin(*self._at(q), self._pi(pi), self.gravity, self.armature, _vec(v),
+                             _vec(tau), out)
         return out
 
     def slotine_li(self, q, v, vr, ar, pi=None) -> FloatArray:
         """``M a_r + C(q, v) v_r + g`` (armature excluded: it is a joint term)."""
         out = np.empty(self.n)
-        slotine_li(self.parent, self.kind, self.axis, self.rot, self.pos,
-                   self.pi if pi is None else np.ascontiguousarray(pi, dtype=float),
-                   self.gravity, np.ascontiguousarray(q, float), np.ascontiguousarray(v, float),
-                   np.ascontiguousarray(vr, float), np.ascontiguousarray(ar, float), out)
+        slotine_li_kin(*self._at(q), self._pi(pi), self.gravity, _vec(v), _vec(vr), _vec(ar),
+                       out)
         return out
 
     def regressor_transpose(self, q, v, vr, ar, s) -> FloatArray:
         """``Y_full(q, v, v_r, a_r)ᵀ s``, shape ``(10 n,)``."""
         out = np.empty(10 * self.n)
-        regressor_transpose(self.parent, self.kind, self.axis, self.rot, self.pos, self.gravity,
-                            np.ascontiguousarray(q, float), np.ascontiguousarray(v, float),
-                            np.ascontiguousarray(vr, float), np.ascontiguousarray(ar, float),
-                            np.ascontiguousarray(s, float), out)
+        regressor_transpose_kin(*self._at(q), self.gravity, _vec(v), _vec(vr), _vec(ar),
+                                _vec(s), out)
         return out
 
     # ------------------------------------------------------------------ the check at load
@@ -175,6 +171,10 @@ class CompiledTree:
                     raise TreeUnsupported(
                         f"compiled {what} differs from Pinocchio's by {err:.3g} (relative "
                         f"{err / scale:.3g} > {rtol:g})")
+
+
+def _vec(x) -> np.ndarray:
+    return np.ascontiguousarray(x, dtype=float)
 
 
 def compile_tree(robot) -> CompiledTree:
@@ -373,16 +373,6 @@ def _backward(parent, kind, axis, R, P, pi, V, A, F, out):
             F[p, 5] += rf2
 
 
-@njit(cache=True)
-def rnea(parent, kind, axis, rot, pos, pi, g, q, w, a, out):
-    """``out = M(q) a + C(q, w) w + g(q)`` with parameters π (armature not included)."""
-    n = parent.size
-    R, P = np.empty((n, 3, 3)), np.empty((n, 3))
-    V, A, F = np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6))
-    joint_transforms(parent, kind, axis, rot, pos, q, R, P)
-    _forward(parent, kind, axis, R, P, w, a, g, V, A)
-    _backward(parent, kind, axis, R, P, pi, V, A, F, out)
-
 
 @njit(cache=True)
 def rnea_kin(parent, kind, axis, R, P, pi, g, w, a, out):
@@ -418,13 +408,6 @@ def slotine_li_ws(parent, kind, axis, R, P, pi, g, v, vr, ar, out, V, A, F, w, t
     for i in range(n):
         out[i] = 2.0 * t1[i] - out[i]
 
-
-@njit(cache=True)
-def slotine_li(parent, kind, axis, rot, pos, pi, g, q, v, vr, ar, out):
-    n = parent.size
-    R, P = np.empty((n, 3, 3)), np.empty((n, 3))
-    joint_transforms(parent, kind, axis, rot, pos, q, R, P)
-    slotine_li_kin(parent, kind, axis, R, P, pi, g, v, vr, ar, out)
 
 
 @njit(cache=True, inline="always")
@@ -481,13 +464,6 @@ def regressor_transpose_ws(parent, kind, axis, R, P, g, v, vr, ar, s, out, V, A,
                       V[i, 2], V[i, 3], V[i, 4], V[i, 5])
 
 
-@njit(cache=True)
-def regressor_transpose(parent, kind, axis, rot, pos, g, q, v, vr, ar, s, out):
-    n = parent.size
-    R, P = np.empty((n, 3, 3)), np.empty((n, 3))
-    joint_transforms(parent, kind, axis, rot, pos, q, R, P)
-    regressor_transpose_kin(parent, kind, axis, R, P, g, v, vr, ar, s, out)
-
 
 @njit(cache=True)
 def mass_matrix_kin(parent, kind, axis, R, P, pi, armature, M):
@@ -511,13 +487,6 @@ def mass_matrix_kin(parent, kind, axis, R, P, pi, armature, M):
             M[i, j] = x
             M[j, i] = x
 
-
-@njit(cache=True)
-def mass_matrix(parent, kind, axis, rot, pos, pi, armature, q, M):
-    n = parent.size
-    R, P = np.empty((n, 3, 3)), np.empty((n, 3))
-    joint_transforms(parent, kind, axis, rot, pos, q, R, P)
-    mass_matrix_kin(parent, kind, axis, R, P, pi, armature, M)
 
 
 @njit(cache=True)
@@ -562,13 +531,6 @@ def forward_dynamics_kin(parent, kind, axis, R, P, pi, g, armature, v, tau, out)
     cholesky_solve(M, rhs, out)
 
 
-@njit(cache=True)
-def forward_dynamics(parent, kind, axis, rot, pos, pi, g, armature, q, v, tau, out):
-    n = parent.size
-    R, P = np.empty((n, 3, 3)), np.empty((n, 3))
-    joint_transforms(parent, kind, axis, rot, pos, q, R, P)
-    forward_dynamics_kin(parent, kind, axis, R, P, pi, g, armature, v, tau, out)
-
 
 @njit(cache=True)
 def _spatial_inertia(pi, b, out):
@@ -588,25 +550,6 @@ def _spatial_inertia(pi, b, out):
     for r in range(3):
         for c in range(3):
             out[3 + r, 3 + c] = m if r == c else 0.0
-
-
-@njit(cache=True)
-def _motion_transform(R, P, i, X):
-    """X (6×6) taking a parent-frame motion to joint i's frame: [[Rᵀ, 0], [−Rᵀ[p]×, Rᵀ]]."""
-    p0, p1, p2 = P[i, 0], P[i, 1], P[i, 2]
-    for r in range(3):
-        for c in range(3):
-            rt = R[i, c, r]
-            X[r, c] = rt
-            X[3 + r, 3 + c] = rt
-            X[r, 3 + c] = 0.0
-    # −Rᵀ [p]×: row r = −Σ_k Rᵀ[r, k] [p]×[k, c]
-    for r in range(3):
-        a0, a1, a2 = R[i, 0, r], R[i, 1, r], R[i, 2, r]
-        # [p]× = [[0, −p2, p1], [p2, 0, −p0], [−p1, p0, 0]]
-        X[3 + r, 0] = -(a1 * p2 - a2 * p1)
-        X[3 + r, 1] = -(-a0 * p2 + a2 * p0)
-        X[3 + r, 2] = -(a0 * p1 - a1 * p0)
 
 
 @njit(cache=True)
@@ -755,13 +698,6 @@ def aba_ws(parent, kind, axis, R, P, pi, g, armature, v, tau, out, V, C, Pa, U, 
         Acc[i, off + 1] += axis[i, 1] * qdd
         Acc[i, off + 2] += axis[i, 2] * qdd
 
-
-@njit(cache=True)
-def aba(parent, kind, axis, rot, pos, pi, g, armature, q, v, tau, out):
-    n = parent.size
-    R, P = np.empty((n, 3, 3)), np.empty((n, 3))
-    joint_transforms(parent, kind, axis, rot, pos, q, R, P)
-    aba_kin(parent, kind, axis, R, P, pi, g, armature, v, tau, out)
 
 
 @njit(cache=True)

@@ -29,6 +29,7 @@ from ofsmc.control.kernels import adaptation_update, clip_into, sliding_pre, smc
 from ofsmc.dynamics import tree as T
 from ofsmc.observers.kernels import backward_difference, levant_update, propagate_and_read
 from ofsmc.robot.params import COULOMB_VELOCITY
+from ofsmc.sim.kernels import combine, stage
 
 __all__ = ["FusedPlan", "fused_support", "plan_fused", "run_fused"]
 
@@ -443,29 +444,20 @@ def _chunk(k0, k1, parent, kind, axis, rot, pos, g, plant_pi, plant_arm, damp, c
                 L_qh[k, i] = qh[i]
                 L_vh[k, i] = vh[i]
         # -------------------------------------------------- plant: RK4 substeps
-        for _ in range(substeps):
+        for _ in range(substeps):  # RK4, the same stage arithmetic as the Pinocchio path
             hh = 0.5 * h
             _accel(parent, kind, axis, rot, pos, g, plant_pi, plant_arm, damp, coul, fric, q,
                    v, ta, a1, ws)
-            for i in range(n):
-                q2[i] = q[i] + hh * v[i]
-                v2[i] = v[i] + hh * a1[i]
+            stage(q, v, v, a1, hh, q2, v2)
             _accel(parent, kind, axis, rot, pos, g, plant_pi, plant_arm, damp, coul, fric, q2,
                    v2, ta, a2, ws)
-            for i in range(n):
-                q3[i] = q[i] + hh * v2[i]
-                v3[i] = v[i] + hh * a2[i]
+            stage(q, v, v2, a2, hh, q3, v3)
             _accel(parent, kind, axis, rot, pos, g, plant_pi, plant_arm, damp, coul, fric, q3,
                    v3, ta, a3, ws)
-            for i in range(n):
-                q4[i] = q[i] + h * v3[i]
-                v4[i] = v[i] + h * a3[i]
+            stage(q, v, v3, a3, h, q4, v4)
             _accel(parent, kind, axis, rot, pos, g, plant_pi, plant_arm, damp, coul, fric, q4,
                    v4, ta, a4, ws)
-            h6 = h / 6.0
-            for i in range(n):
-                qs[i] = q[i] + h6 * (v[i] + 2.0 * (v2[i] + v3[i]) + v4[i])
-                vs[i] = v[i] + h6 * (a1[i] + 2.0 * (a2[i] + a3[i]) + a4[i])
+            combine(q, v, v2, v3, v4, a1, a2, a3, a4, h, qs, vs)
             for i in range(n):
                 q[i] = qs[i]
                 v[i] = vs[i]
