@@ -653,18 +653,15 @@ def aba_ws(parent, kind, axis, R, P, pi, g, armature, v, tau, out, V, C, Pa, U, 
             tmp[0, c] = S6[0, 3 + c] + k0_
             tmp[1, c] = S6[1, 3 + c] + k1_
             tmp[2, c] = S6[2, 3 + c] + k2_
+        # [p]×B'ᵀ: column c is p × (row c of B'); [p]× itself: column c is p × e_c
+        for c in range(3):
+            k0_, k1_, k2_ = _cross(px, py, pz, S6[c, 3], S6[c, 4], S6[c, 5])
+            tmp[3, c], tmp[4, c], tmp[5, c] = k0_, k1_, k2_
+        pxm = ((0.0, -pz, py), (pz, 0.0, -px), (-py, px, 0.0))
         for r in range(3):
             for c in range(3):
-                # [p]× B'ᵀ: column c of B'ᵀ is row c of B'
-                b0_, b1_, b2_ = S6[c, 3], S6[c, 4], S6[c, 5]
-                kb = _cross(px, py, pz, b0_, b1_, b2_)[r]
-                # (T [p]×)[r, c] = Σ_k T[r, k] [p]×[k, c]; [p]× e_c = p × e_c
-                ec0 = 1.0 if c == 0 else 0.0
-                ec1 = 1.0 if c == 1 else 0.0
-                ec2 = 1.0 if c == 2 else 0.0
-                q0, q1, q2 = _cross(px, py, pz, ec0, ec1, ec2)
-                tk = tmp[r, 0] * q0 + tmp[r, 1] * q1 + tmp[r, 2] * q2
-                IA[p, r, c] += S6[r, c] + kb - tk
+                tk = tmp[r, 0] * pxm[0][c] + tmp[r, 1] * pxm[1][c] + tmp[r, 2] * pxm[2][c]
+                IA[p, r, c] += S6[r, c] + tmp[3 + r, c] - tk
                 IA[p, r, 3 + c] += tmp[r, c]
                 IA[p, 3 + c, r] += tmp[r, c]
                 IA[p, 3 + r, 3 + c] += S6[3 + r, 3 + c]
