@@ -1,8 +1,9 @@
 """Median µs of one AOFBSMC controller step, beside the Pinocchio calls the step makes.
 
 The step makes two ``pin.computeJointTorqueRegressor`` calls (the Slotine–Li polarization);
-everything else is the observer update, the reference, the law, the adaptation and the
-saturation in NumPy. Target: the step costs ≤ 2× those calls.
+everything else is the sample's checks (shape, finiteness, plausibility, time order, the
+snapshot that rolls a bad sample back), the observer update, the reference, and the law,
+adaptation and saturation kernels. Target (issue 12): the step costs ≤ 0.5× those calls.
 Run: ``python benchmarks/bench_controller.py``.
 """
 
@@ -21,7 +22,7 @@ import ofsmc
 from ofsmc.control import ControllerSpec, make_controller
 from ofsmc.reference import Sinusoid
 
-TARGET = 2.0
+TARGET = 0.5
 
 
 def bench(name: str) -> dict[str, float]:

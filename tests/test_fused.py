@@ -192,3 +192,18 @@ def test_fused_divergence_keeps_the_log() -> None:
     assert b.signals["q"].shape[0] == round(b.t_end / 1e-3)
     # an unstable run's escape time moves with rounding (1.84 s vs 2.53 s here): not compared
     assert max(a.t_end, b.t_end) < 4.0
+
+
+def test_the_registry_says_which_path_runs_each_controller(capsys) -> None:
+    """Registry-wide invariant: an entry's declared paths are the ones the simulator picks."""
+    from ofsmc.cli import main
+    from ofsmc.control import REGISTRY
+
+    for name, entry in REGISTRY.items():
+        plant, ctl, _ = build(default_scenario("two_link_planar", name))
+        expected = "compiled" if "compiled" in entry.paths else "pinocchio"
+        assert choose_path("auto", plant, ctl) == expected, name
+        assert ctl.name.split("[")[0] == name
+    assert main(["controllers"]) == 0
+    out = capsys.readouterr().out
+    assert all(name in out for name in REGISTRY) and "pd+" in out
