@@ -2,7 +2,9 @@
 
 from ofsmc.errors import (
     ConfigError,
+    MeasurementError,
     OfsmcError,
+    OutputError,
     ResultFileError,
     RobotLoadError,
     RobotModelError,
@@ -10,11 +12,13 @@ from ofsmc.errors import (
 )
 from ofsmc.robot import Robot, known_robots, load_robot
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 __all__ = [
     "ConfigError",
+    "MeasurementError",
     "OfsmcError",
+    "OutputError",
     "ResultFileError",
     "Robot",
     "RobotLoadError",
