@@ -6,6 +6,7 @@ import math
 from typing import Any
 
 import numpy as np
+from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 from ofsmc.errors import ConfigError, ShapeError
@@ -45,10 +46,40 @@ def _describe(value: Any) -> str:
     return f"{type(value).__name__} {text[:60]}{'…' if len(text) > 60 else ''}"
 
 
-def max_abs(x: FloatArray) -> float:
-    """``max |x_i|`` of a finite float vector, without NumPy's reduction machinery (a few µs
-    per call at this size)."""
-    return max(-float(x.min()), float(x.max()))
+@njit(cache=True)
+def _sample_code(x, limit):
+    """0: finite and every |x_i| ≤ limit; 1: a non-finite entry; 2: an entry beyond the limit."""
+    code = 0
+    for i in range(x.size):
+        v = x[i]
+        if not math.isfinite(v):
+            return 1
+        if abs(v) > limit:
+            code = 2
+    return code
+
+
+def as_sample(name: str, value: ArrayLike, size: int, limit: float, *, symbol: str = "x",
+              rule: str = "") -> FloatArray:
+    """A measurement for a controller: a finite float vector of length ``size`` with every
+    ``|x_i| ≤ limit`` (one compiled check on the fast path of a float64 vector).
+
+    Raises:
+        ShapeError: wrong shape or not numbers.
+        MeasurementError: a non-finite entry, or one beyond ``limit``.
+    """
+    from ofsmc.errors import MeasurementError
+
+    if not (type(value) is np.ndarray and value.dtype == np.float64
+            and value.shape == (size,) and value.flags.c_contiguous):
+        value = as_vector(name, value, size, error=MeasurementError)
+    code = _sample_code(value, float(limit))
+    if code == 1:
+        raise MeasurementError(f"{name}: expected finite values but found {value}")
+    if code == 2:
+        raise MeasurementError(f"{name}={value} is beyond the plausible range |{symbol}| ≤ "
+                               f"{limit:g}" + (f" ({rule})" if rule else ""))
+    return value
 
 
 def finite_sq(x: FloatArray) -> bool:

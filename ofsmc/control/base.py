@@ -7,7 +7,7 @@ from abc import ABC, abstractmethod
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ofsmc._validation import FloatArray, as_vector, finite_sq, max_abs
+from ofsmc._validation import FloatArray, as_sample, as_vector, finite_sq
 from ofsmc.control.shared import TorqueLimit
 from ofsmc.errors import ConfigError, MeasurementError
 from ofsmc.observers.base import Observer, ReferenceSample
@@ -109,15 +109,11 @@ class Controller(ABC):
                 f"{'back' if t < last else 'nowhere'})"
             )
         nv = self.robot.nv
-        q_measured = as_vector("q_measured", q_measured, nv, error=MeasurementError)
-        if max_abs(q_measured) > self.max_position:
-            raise MeasurementError(f"q_measured={q_measured} is beyond the plausible range "
-                                   f"|q| ≤ {self.max_position:g} (max_position)")
+        q_measured = as_sample("q_measured", q_measured, nv, self.max_position, symbol="q",
+                               rule="max_position")
         if v_measured is not None:
-            v_measured = as_vector("v_measured", v_measured, nv, error=MeasurementError)
-            if max_abs(v_measured) > self.max_velocity:
-                raise MeasurementError(f"v_measured={v_measured} is beyond the plausible range "
-                                       f"|q̇| ≤ {self.max_velocity:g} (max_velocity)")
+            v_measured = as_sample("v_measured", v_measured, nv, self.max_velocity,
+                                   symbol="q̇", rule="max_velocity")
         elif self.observer is None:
             raise ConfigError(f"{self.name} has no velocity observer, so step() needs v_measured")
         saved = self._save()
@@ -167,7 +163,8 @@ class Controller(ABC):
         if observer is None:
             q_use, v_use = q_measured, v_measured
         else:
-            q_hat, v_hat = observer.update(q_measured, ReferenceSample(qd, qd_d, qdd_d))
+            q_hat, v_hat = observer.update_trusted(q_measured,
+                                                   ReferenceSample(qd, qd_d, qdd_d))
             q_use = q_hat if self.output_feedback else q_measured
             v_use = v_hat
             sig["q_hat"] = q_hat

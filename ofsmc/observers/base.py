@@ -73,6 +73,12 @@ class Observer(ABC):
         non-finite step would poison); subclasses list theirs."""
         return ()
 
+    def update_trusted(self, q_meas: FloatArray, ref: ReferenceSample | None = None
+                       ) -> tuple[FloatArray, FloatArray]:
+        """:meth:`update` for a caller that has already checked ``q_meas`` (a finite float64
+        vector of length ``nv``) and called :meth:`reset`: the controller's step."""
+        return self._update(q_meas, ref)
+
     def is_finite(self) -> bool:
         """Whether the observer's state is finite (checked after each controller step; a state
         beyond 1e154 counts as non-finite: it overflows the check's square)."""
