@@ -106,11 +106,19 @@ def test_an_unknown_joint_runs_on_the_pinocchio_path(monkeypatch, caplog) -> Non
 
 
 def test_what_stays_on_the_pinocchio_path() -> None:
-    for name in ("fig6-model-4", "fig7"):
-        plant, ctl, _ = build(PAPER_SCENARIOS[name])
-        assert choose_path("auto", plant, ctl) == "pinocchio"
-        with pytest.raises(ConfigError, match="runs on the Pinocchio path"):
-            choose_path("compiled", plant, ctl)
+    plant, ctl, _ = build(PAPER_SCENARIOS["fig7"])
+    assert choose_path("auto", plant, ctl) == "pinocchio"
+    with pytest.raises(ConfigError, match="runs on the Pinocchio path"):
+        choose_path("compiled", plant, ctl)
+
+
+@pytest.mark.parametrize("name", ["fig6-model-4", "fig6-model-0"])
+def test_the_model_based_observer_matches(name) -> None:
+    """(26) on the fused loop: the observer's own model (θ̂_obs) compiled beside the plant's."""
+    a, b = _both(PAPER_SCENARIOS[name], 8.0)
+    assert b.meta["path"] == "compiled" and a.status == b.status == "ok"
+    assert np.abs(a.signals["q"] - b.signals["q"]).max() <= 1e-9
+    assert np.abs(a.signals["v_hat"] - b.signals["v_hat"]).max() <= 1e-7
 
 
 def _both(scn, duration):

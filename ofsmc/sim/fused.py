@@ -3,17 +3,19 @@ Pinocchio model (:mod:`ofsmc.dynamics.tree`).
 
 One compiled call runs a chunk of samples — sensor (the same seeded noise draws as the Pinocchio
 path, quantization, delay), velocity source (true, backward difference, Levant, the linear
-observer (9) exactly discretized), the law (SMC (3), ASMC (15)–(17), OFBSMC (8), AOFBSMC
-(21)–(22), computed torque or PD+), torque saturation, RK4 plant with joint friction, logging
-and the divergence check — and Python only loops over chunks (about 1 % of the run each, at
-least 1000 samples), so the progress bar and Ctrl-C still work. The laws are the same compiled
-functions the real-time :meth:`Controller.step <ofsmc.control.Controller.step>` runs
-(:mod:`ofsmc.control.kernels`, :mod:`ofsmc.observers.kernels`); only the dynamics differ
-(compiled RNEA instead of Pinocchio's calls), and they are checked against Pinocchio when the
-loop is built.
+observer (9) exactly discretized, or with its model's acceleration (26)), the law (SMC (3), ASMC
+(15)–(17), OFBSMC (8), AOFBSMC (21)–(22), computed torque or PD+), torque saturation, RK4 plant
+with joint friction, logging and the divergence check — and Python only loops over chunks (about
+1 % of the run each, at least 1000 samples), so the progress bar and Ctrl-C still work. The laws
+are the same compiled functions the real-time :meth:`Controller.step
+<ofsmc.control.Controller.step>` runs (:mod:`ofsmc.control.kernels`,
+:mod:`ofsmc.observers.kernels`); only the dynamics differ (compiled RNEA instead of Pinocchio's
+calls), and they are checked against Pinocchio when the loop is built.
 
-Which controllers run here: :func:`fused_support` says, with the reason when not (the model-
-based observer (26) and the sliding-mode observer (27)–(28) stay on the Pinocchio path).
+Which controllers run here: :func:`fused_support` says, with the reason when not. The sliding-
+mode observer's controller (27)–(28) stays on the Pinocchio path: its W is rebuilt from θ̂
+through n + 2 regressor evaluations every sample, and it is the paper's two-link comparison, not
+a sweep's workhorse. The model-based observer (26) runs here, on its own model's compiled tree.
 """
 
 from __future__ import annotations
@@ -56,8 +58,13 @@ def fused_support(controller) -> str:
         return f"{controller.name} (the sliding-mode observer (27)–(28)) runs on the Pinocchio path"
     obs = controller.observer
     if isinstance(obs, ModelBasedObserver):
-        return "the model-based observer (26) runs on the Pinocchio path"
-    if obs is not None and not isinstance(obs, LinearObserver | BackwardDifference |
+        from ofsmc.dynamics import TreeUnsupported
+
+        try:
+            obs.model.compiled_tree()
+        except TreeUnsupported as err:
+            return f"the model-based observer's model: {err}"
+    elif obs is not None and not isinstance(obs, LinearObserver | BackwardDifference |
                                           LevantDifferentiator):
         return f"the velocity source {type(obs).__name__} runs on the Pinocchio path"
     if isinstance(obs, LevantDifferentiator) and obs.config.substeps < 1:
@@ -82,7 +89,12 @@ def plan_fused(plant_robot, controller, cfg, sensor, q0, v0) -> FusedPlan:
             with Pinocchio at the check.
     """
     from ofsmc.control.computed_torque import ComputedTorqueController
-    from ofsmc.observers import BackwardDifference, LevantDifferentiator, LinearObserver
+    from ofsmc.observers import (
+        BackwardDifference,
+        LevantDifferentiator,
+        LinearObserver,
+        ModelBasedObserver,
+    )
 
     plant_tree = plant_robot.compiled_tree()
     ctl_robot = controller.robot
@@ -143,13 +155,17 @@ def plan_fused(plant_robot, controller, cfg, sensor, q0, v0) -> FusedPlan:
         a["vel"] = 0
     elif isinstance(obs, BackwardDifference):
         a["vel"] = 1
+    elif isinstance(obs, ModelBasedObserver):  # (26): (9) plus the observer model's acceleration
+        a["vel"] = 4
     elif isinstance(obs, LinearObserver):
         a["vel"] = 2
     elif isinstance(obs, LevantDifferentiator):
         a["vel"] = 3
+    obs_tree = obs.model.compiled_tree() if isinstance(obs, ModelBasedObserver) else ctl_tree
+    a["obs_pi"], a["obs_arm"] = obs_tree.pi, obs_tree.armature
     a["Ad"] = obs.Ad if isinstance(obs, LinearObserver) else np.zeros((2 * nv, 2 * nv))
     a["Bd"] = obs.Bd if isinstance(obs, LinearObserver) else np.zeros((2 * nv, nv))
-    a["Fd"] = np.zeros((2 * nv, nv))
+    a["Fd"] = obs.Fd if isinstance(obs, LinearObserver) else np.zeros((2 * nv, nv))
     if isinstance(obs, LevantDifferentiator):
         k0, k1, h, sub = obs.gains()
         a["lev_k0"], a["lev_k1"], a["lev_h"], a["lev_sub"] = k0, k1, h, sub
@@ -170,7 +186,7 @@ def plan_fused(plant_robot, controller, cfg, sensor, q0, v0) -> FusedPlan:
     a["max_meas"] = float(controller.max_position)
     # state
     st = {"q": q0.copy(), "v": v0.copy(), "theta": theta, "x": np.zeros(2 * nv),
-          "held": np.zeros(nv), "prev": np.zeros(nv), "z0": q0.copy(), "z1": np.zeros(nv),
+          "held": np.zeros(2 * nv), "prev": np.zeros(nv), "z0": q0.copy(), "z1": np.zeros(nv),
           "buf": np.zeros((a["delay"] + 1, nv)), "flags": np.zeros(4, dtype=np.int64)}
     ref0 = (a["QD"][0], a["QDD"][0])
     v_obs0 = ref0[1].copy() if cfg.v0 is None else v0.copy()
@@ -218,7 +234,8 @@ def run_fused(plan: FusedPlan, logs: dict, k0: int, k1: int) -> tuple[int, int]:
         a["kfb"], a["ksw"], a["inv_phi"], a["adaptive"], a["gamma"], a["lo"], a["hi"],
         a["inv_delta"], a["floor"], a["ceil"], a["project"], a["tau_max"], a["limit_on"],
         a["output_feedback"], a["vel"], a["Ad"], a["Bd"], a["Fd"], a["lev_k0"], a["lev_k1"],
-        a["lev_h"], a["lev_sub"], a["w_q"], a["w_tau"], a["res"], a["delay"], a["QD"],
+        a["lev_h"], a["lev_sub"], a["obs_pi"], a["obs_arm"], a["w_q"], a["w_tau"], a["res"],
+        a["delay"], a["QD"],
         a["QDD"], a["QDDD"], a["dt"], a["h"], a["substeps"], a["qmax2"], a["vmax2"],
         a["max_meas"], st["q"], st["v"], st["theta"], st["x"], st["held"], st["prev"],
         st["z0"], st["z1"], st["buf"], st["flags"], st["vd0"], logs["q"], logs["v"],
@@ -265,7 +282,8 @@ def _chunk(k0, k1, parent, kind, axis, rot, pos, g, plant_pi, plant_arm, damp, c
            ctl_arm, law, kp, kd, ct_pi, p_ptr, p_row, p_val, pi0, p_in, terms, arm_known, lam,
            kfb, ksw, inv_phi,
            adaptive, gamma, lo, hi, inv_delta, floor, ceil, project, tau_max, limit_on,
-           output_feedback, vel, Ad, Bd, Fd, lev_k0, lev_k1, lev_h, lev_sub, w_q, w_tau, res,
+           output_feedback, vel, Ad, Bd, Fd, lev_k0, lev_k1, lev_h, lev_sub, obs_pi, obs_arm,
+           w_q, w_tau, res,
            delay, QD, QDD, QDDD, dt, h, substeps, qmax2, vmax2, max_meas, q, v, theta, x, held,
            prev, z0, z1, buf, flags, vd0, L_q, L_v, L_qm, L_ta, L_tcmd, L_tau, L_S, L_th, L_qh,
            L_vh):
@@ -287,6 +305,7 @@ def _chunk(k0, k1, parent, kind, axis, rot, pos, g, plant_pi, plant_arm, damp, c
                               np.empty(n))
     zero = np.zeros(n)
     nog = np.zeros(3)
+    f_held = held[n:] if held.size > n else np.zeros(n)  # (26)'s held acceleration term
     # workspaces: the dynamics allocate nothing per sample
     ws = (np.empty((n, 3, 3)), np.empty((n, 3)), np.empty(n), np.empty((n, 6)),
           np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6, 6)),
@@ -337,9 +356,9 @@ def _chunk(k0, k1, parent, kind, axis, rot, pos, g, plant_pi, plant_arm, damp, c
             for i in range(n):
                 qh[i] = qm[i]
             flags[1] = 1
-        elif vel == 2:  # linear observer (9), exact ZOH
-            propagate_and_read(x, Ad, Bd, held, Fd, zero, flags[1] == 1, False, qm, qd, qd_d,
-                               x_out, e1, qh, vh)
+        elif vel == 2 or vel == 4:  # linear observer (9) [+ the model's acceleration (26)]
+            propagate_and_read(x, Ad, Bd, held, Fd, f_held, flags[1] == 1, flags[2] == 1, qm,
+                               qd, qd_d, x_out, e1, qh, vh)
             for i in range(2 * n):
                 x[i] = x_out[i]
             for i in range(n):
@@ -443,6 +462,12 @@ def _chunk(k0, k1, parent, kind, axis, rot, pos, g, plant_pi, plant_arm, damp, c
             if vel != 0:
                 L_qh[k, i] = qh[i]
                 L_vh[k, i] = vh[i]
+        if vel == 4:  # (26): the observer model's acceleration under τ, held over the sample
+            _accel(parent, kind, axis, rot, pos, g, obs_pi, obs_arm, damp, coul, False, qh, vh,
+                   tau, f_held, ws)
+            for i in range(n):
+                f_held[i] -= qdd_d[i]
+            flags[2] = 1
         # -------------------------------------------------- plant: RK4 substeps
         for _ in range(substeps):  # RK4, the same stage arithmetic as the Pinocchio path
             hh = 0.5 * h
