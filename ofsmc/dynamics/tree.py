@@ -439,6 +439,21 @@ def regressor_transpose_kin(parent, kind, axis, R, P, g, v, vr, ar, s, out):
 
 
 @njit(cache=True)
+def _grad_pass(out, c, X, V, A):
+    """``out += c · ∂/∂π ξᵀ f(π)`` for one pass's body motions (V, A) and rates' velocities X."""
+    for i in range(X.shape[0]):
+        x0, x1, x2, x3, x4, x5 = X[i, 0], X[i, 1], X[i, 2], X[i, 3], X[i, 4], X[i, 5]
+        _grad_add(out, i, c, x0, x1, x2, x3, x4, x5, A[i, 0], A[i, 1], A[i, 2], A[i, 3],
+                  A[i, 4], A[i, 5])
+        # ζ = ξ × V (motion cross): (ξω × Vω, ξω × Vv + ξv × Vω)
+        z0, z1, z2 = _cross(x0, x1, x2, V[i, 0], V[i, 1], V[i, 2])
+        u0, u1, u2 = _cross(x0, x1, x2, V[i, 3], V[i, 4], V[i, 5])
+        t0, t1_, t2 = _cross(x3, x4, x5, V[i, 0], V[i, 1], V[i, 2])
+        _grad_add(out, i, c, z0, z1, z2, u0 + t0, u1 + t1_, u2 + t2, V[i, 0], V[i, 1],
+                  V[i, 2], V[i, 3], V[i, 4], V[i, 5])
+
+
+@njit(cache=True)
 def regressor_transpose_ws(parent, kind, axis, R, P, g, v, vr, ar, s, out, V, A, X, w, zero,
                            nog):
     """:func:`regressor_transpose_kin` in the caller's workspace (``zero``, ``nog`` zeros)."""
@@ -448,21 +463,30 @@ def regressor_transpose_ws(parent, kind, axis, R, P, g, v, vr, ar, s, out, V, A,
         out[j] = 0.0
     k = 1.0 / math.sqrt(8.0)
     for rep in range(2):
-        c = 2.0 if rep == 0 else -1.0
         for i in range(n):
             w[i] = (v[i] + vr[i]) * k if rep == 0 else 0.5 * (v[i] - vr[i])
         _forward(parent, kind, axis, R, P, w, ar, g, V, A)
-        for i in range(n):
-            x0, x1, x2, x3, x4, x5 = X[i, 0], X[i, 1], X[i, 2], X[i, 3], X[i, 4], X[i, 5]
-            _grad_add(out, i, c, x0, x1, x2, x3, x4, x5, A[i, 0], A[i, 1], A[i, 2], A[i, 3],
-                      A[i, 4], A[i, 5])
-            # ζ = ξ × V (motion cross): (ξω × Vω, ξω × Vv + ξv × Vω)
-            z0, z1, z2 = _cross(x0, x1, x2, V[i, 0], V[i, 1], V[i, 2])
-            u0, u1, u2 = _cross(x0, x1, x2, V[i, 3], V[i, 4], V[i, 5])
-            t0, t1_, t2 = _cross(x3, x4, x5, V[i, 0], V[i, 1], V[i, 2])
-            _grad_add(out, i, c, z0, z1, z2, u0 + t0, u1 + t1_, u2 + t2, V[i, 0], V[i, 1],
-                      V[i, 2], V[i, 3], V[i, 4], V[i, 5])
+        _grad_pass(out, 2.0 if rep == 0 else -1.0, X, V, A)
 
+
+@njit(cache=True)
+def slotine_li_and_gradient_ws(parent, kind, axis, R, P, pi, g, v, vr, ar, s, tau, grad, V, A,
+                               F, X, w, t1, zero, nog):
+    """The Slotine–Li torque (with parameters π) and ``Y_fullᵀ s`` from the same two polarized
+    forward passes (the adaptive laws need both at every sample)."""
+    n = parent.size
+    _forward(parent, kind, axis, R, P, s, zero, nog, X, A)  # ξ: body velocities of rates s
+    for j in range(10 * n):
+        grad[j] = 0.0
+    k = 1.0 / math.sqrt(8.0)
+    for rep in range(2):
+        for i in range(n):
+            w[i] = (v[i] + vr[i]) * k if rep == 0 else 0.5 * (v[i] - vr[i])
+        _forward(parent, kind, axis, R, P, w, ar, g, V, A)
+        _backward(parent, kind, axis, R, P, pi, V, A, F, t1 if rep == 0 else tau)
+        _grad_pass(grad, 2.0 if rep == 0 else -1.0, X, V, A)
+    for i in range(n):
+        tau[i] = 2.0 * t1[i] - tau[i]
 
 
 @njit(cache=True)

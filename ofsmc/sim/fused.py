@@ -311,8 +311,8 @@ def _chunk(k0, k1, parent, kind, axis, rot, pos, g, plant_pi, plant_arm, damp, c
           np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6, 6)),
           np.empty((n, 6, 6)), np.empty(n), np.empty(n), np.empty((6, 6)), np.empty((6, 6)),
           np.empty(6), np.empty((n, 6)))
-    Vw, Aw, Fw, ww, tw = np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6)), np.empty(n), \
-        np.empty(n)
+    Vw, Aw, Fw, Xw = np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6))
+    ww, tw = np.empty(n), np.empty(n)
     # the parameterization's P by columns (its nonzeros only: masses, payload and full are
     # selections or scalings of π's entries)
     for k in range(k0, k1):
@@ -383,8 +383,12 @@ def _chunk(k0, k1, parent, kind, axis, rot, pos, g, plant_pi, plant_arm, damp, c
                 th = theta[c]
                 for e in range(p_ptr[c], p_ptr[c + 1]):
                     pi_hat[p_row[e]] += p_val[e] * th
-            T.slotine_li_ws(parent, kind, axis, R, Pm, pi_hat, g, vh, vr, ar, model_tau, Vw, Aw,
-                            Fw, ww, tw)
+            if adaptive:  # the torque and Y_fullᵀ S from the same two forward passes
+                T.slotine_li_and_gradient_ws(parent, kind, axis, R, Pm, pi_hat, g, vh, vr, ar, S,
+                                             model_tau, gfull, Vw, Aw, Fw, Xw, ww, tw, zero, nog)
+            else:
+                T.slotine_li_ws(parent, kind, axis, R, Pm, pi_hat, g, vh, vr, ar, model_tau, Vw,
+                                Aw, Fw, ww, tw)
             for t_ in range(nterm):
                 for i in range(n):
                     th = theta[p_in + t_ * n + i]
@@ -402,8 +406,6 @@ def _chunk(k0, k1, parent, kind, axis, rot, pos, g, plant_pi, plant_arm, damp, c
             for i in range(n):
                 L_S[k, i] = S[i]
             if adaptive:
-                T.regressor_transpose_ws(parent, kind, axis, R, Pm, g, vh, vr, ar, S, gfull, Vw,
-                                         Aw, Fw, ww, zero, nog)
                 for c in range(p_in):
                     acc = 0.0
                     for e in range(p_ptr[c], p_ptr[c + 1]):
