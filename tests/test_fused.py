@@ -215,3 +215,14 @@ def test_the_registry_says_which_path_runs_each_controller(capsys) -> None:
     assert main(["controllers"]) == 0
     out = capsys.readouterr().out
     assert all(name in out for name in REGISTRY) and "pd+" in out
+
+
+@pytest.mark.parametrize("controller", ["aofbsmc", "pd+"])
+def test_joint_terms_in_theta_and_a_payload_match(controller) -> None:
+    """Friction and armature columns in θ (and the plant applying its friction), and a payload
+    on the plant only."""
+    scn = dataclasses.replace(default_scenario("panda", controller), friction=True, armature=True,
+                              payload=0.5, theta_hat_factor=0.8)
+    a, b = _both(scn, 3.0)
+    assert b.meta["path"] == "compiled" and a.status == b.status == "ok"
+    assert np.abs(a.signals["q"] - b.signals["q"]).max() <= 1e-9
