@@ -154,8 +154,34 @@ class SlidingModeController(Controller):
         """Γ as a vector, or ``None`` without adaptation."""
         return None if self.adaptation is None else self.adaptation.gamma
 
+    def _law(self):
+        """The compiled law (:mod:`ofsmc.control.law`) when the robot's tree compiles, built
+        once; ``False`` for the Pinocchio form below."""
+        law = self.__dict__.get("_compiled_law")
+        if law is None:
+            from ofsmc.control.law import compiled_law
+
+            law = compiled_law(self.robot, self.adaptation) or False
+            self.__dict__["_compiled_law"] = law
+        return law
+
     def _control(self, t: float, q_meas: FloatArray, q: FloatArray, v: FloatArray,
                  qd: FloatArray, qd_d: FloatArray, qdd_d: FloatArray) -> FloatArray:
+        law = self._law()
+        if law:  # the same compiled function the fused loop runs
+            from ofsmc.control.law import sliding_law_at
+
+            n = q.size
+            S, tau, new = np.empty(n), np.empty(n), np.empty(self.theta_hat.size)
+            sliding_law_at(*law.tree, q_meas, q, v, qd, qd_d, qdd_d, self._lam, self._kfb,
+                           self._ksw, self._inv_phi, *law.param, self.theta_hat, law.adaptive,
+                           *law.box, self.dt, S, tau, new)
+            sig = self.signals
+            sig["S"] = S
+            sig["theta_hat"] = self.theta_hat
+            if law.adaptive:
+                self.theta_hat = new
+            return tau
         S = np.empty(q.size)
         kernels.sliding_pre(q, v, qd, qd_d, qdd_d, self._lam, S, self._vr, self._ar, self._w1,
                             self._w2)

@@ -431,11 +431,14 @@ def _grad_add(out, b, c, x0, x1, x2, y0, y1, y2, ya0, ya1, ya2, yl0, yl1, yl2):
 
 @njit(cache=True)
 def regressor_transpose_kin(parent, kind, axis, R, P, g, v, vr, ar, s, out):
-    r""":math:`Y_{\text{full}}(q, v, v_r, a_r)^T s` on precomputed joint transforms."""
+    r""":math:`Y_{\text{full}}(q, v, v_r, a_r)^T s` on precomputed joint transforms (the
+    gradient half of :func:`slotine_li_and_gradient_ws`; its torque, here with π = 0, is
+    dropped)."""
     n = parent.size
-    regressor_transpose_ws(parent, kind, axis, R, P, g, v, vr, ar, s, out, np.empty((n, 6)),
-                           np.empty((n, 6)), np.empty((n, 6)), np.empty(n), np.zeros(n),
-                           np.zeros(3))
+    slotine_li_and_gradient_ws(parent, kind, axis, R, P, np.zeros(10 * n), g, v, vr, ar, s,
+                               np.empty(n), out, np.empty((n, 6)), np.empty((n, 6)),
+                               np.empty((n, 6)), np.empty((n, 6)), np.empty(n), np.empty(n),
+                               np.zeros(n), np.zeros(3))
 
 
 @njit(cache=True)
@@ -451,22 +454,6 @@ def _grad_pass(out, c, X, V, A):
         t0, t1_, t2 = _cross(x3, x4, x5, V[i, 0], V[i, 1], V[i, 2])
         _grad_add(out, i, c, z0, z1, z2, u0 + t0, u1 + t1_, u2 + t2, V[i, 0], V[i, 1],
                   V[i, 2], V[i, 3], V[i, 4], V[i, 5])
-
-
-@njit(cache=True)
-def regressor_transpose_ws(parent, kind, axis, R, P, g, v, vr, ar, s, out, V, A, X, w, zero,
-                           nog):
-    """:func:`regressor_transpose_kin` in the caller's workspace (``zero``, ``nog`` zeros)."""
-    n = parent.size
-    _forward(parent, kind, axis, R, P, s, zero, nog, X, A)  # ξ: body velocities of rates s
-    for j in range(10 * n):
-        out[j] = 0.0
-    k = 1.0 / math.sqrt(8.0)
-    for rep in range(2):
-        for i in range(n):
-            w[i] = (v[i] + vr[i]) * k if rep == 0 else 0.5 * (v[i] - vr[i])
-        _forward(parent, kind, axis, R, P, w, ar, g, V, A)
-        _grad_pass(out, 2.0 if rep == 0 else -1.0, X, V, A)
 
 
 @njit(cache=True)

@@ -27,7 +27,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from ofsmc.control.kernels import adaptation_update, clip_into, sliding_pre, smc_feedback
+from ofsmc.control.kernels import clip_into
+from ofsmc.control.law import TERM_CODES, compressed_columns, sliding_law
 from ofsmc.dynamics import tree as T
 from ofsmc.observers.kernels import backward_difference, levant_update, propagate_and_read
 from ofsmc.robot.params import COULOMB_VELOCITY
@@ -37,8 +38,6 @@ __all__ = ["FusedPlan", "fused_support", "plan_fused", "run_fused"]
 
 #: velocity sources of the fused loop
 _VEL = {"true": 0, "difference": 1, "linear": 2, "levant": 3}
-#: joint terms of θ, in the loop's codes
-_TERMS = {"viscous": 0, "coulomb": 1, "armature": 2}
 
 
 def fused_support(controller) -> str:
@@ -126,7 +125,7 @@ def plan_fused(plant_robot, controller, cfg, sensor, q0, v0) -> FusedPlan:
         par = ctl_robot.parameterization
         par_P, pi0 = np.ascontiguousarray(par.P, dtype=f), np.ascontiguousarray(par.pi0, f)
         p_in = par.inertial_size
-        terms = np.array([_TERMS[t] for t in par.joint_terms], dtype=np.int64)
+        terms = np.array([TERM_CODES[t] for t in par.joint_terms], dtype=np.int64)
         theta = np.ascontiguousarray(controller.theta_hat, dtype=f).copy()
         gains = controller.gains.vectors(nv)
         a["lam"], a["kfb"], a["ksw"] = gains[0], gains[1], gains[2]
@@ -134,7 +133,7 @@ def plan_fused(plant_robot, controller, cfg, sensor, q0, v0) -> FusedPlan:
         adaptive = controller.adaptation is not None
         known = ctl_robot.known_armature()
         arm_known = z if known is None else known
-    a["p_ptr"], a["p_row"], a["p_val"] = _columns(par_P[:, :p_in] if not is_ct else par_P)
+    a["p_ptr"], a["p_row"], a["p_val"] = compressed_columns(par_P[:, :p_in] if not is_ct else par_P)
     a["pi0"], a["p_in"], a["terms"], a["arm_known"] = pi0, p_in, terms, arm_known
     p = theta.size
     if adaptive:
@@ -196,18 +195,6 @@ def plan_fused(plant_robot, controller, cfg, sensor, q0, v0) -> FusedPlan:
     st["vd0"] = v_obs0.copy()
     a["state"] = st
     return FusedPlan(a, nv, p)
-
-
-def _columns(P: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """P in compressed columns: ``(ptr, row, value)`` of its nonzeros."""
-    ptr, rows, vals = [0], [], []
-    for c in range(P.shape[1]):
-        nz = np.flatnonzero(P[:, c])
-        rows.extend(nz.tolist())
-        vals.extend(P[nz, c].tolist())
-        ptr.append(len(rows))
-    return (np.array(ptr, dtype=np.int64), np.array(rows, dtype=np.int64),
-            np.array(vals, dtype=float))
 
 
 def reference_table(reference, n: int, dt: float) -> tuple[np.ndarray, ...]:
@@ -289,7 +276,6 @@ def _chunk(k0, k1, parent, kind, axis, rot, pos, g, plant_pi, plant_arm, damp, c
            L_vh):
     n = q.size
     p = theta.size
-    nterm = terms.size
     R, Pm = np.empty((n, 3, 3)), np.empty((n, 3))
     qm, qh, vh, S, vr, ar, w1, w2 = (np.empty(n), np.empty(n), np.empty(n), np.empty(n),
                                      np.empty(n), np.empty(n), np.empty(n), np.empty(n))
@@ -376,52 +362,16 @@ def _chunk(k0, k1, parent, kind, axis, rot, pos, g, plant_pi, plant_arm, damp, c
         # -------------------------------------------------- the law
         T.joint_transforms(parent, kind, axis, rot, pos, qm, R, Pm)
         if law == 0:
-            sliding_pre(qu, vh, qd, qd_d, qdd_d, lam, S, vr, ar, w1, w2)
-            for j in range(pi0.size):
-                pi_hat[j] = pi0[j]
-            for c in range(p_in):
-                th = theta[c]
-                for e in range(p_ptr[c], p_ptr[c + 1]):
-                    pi_hat[p_row[e]] += p_val[e] * th
-            if adaptive:  # the torque and Y_fullᵀ S from the same two forward passes
-                T.slotine_li_and_gradient_ws(parent, kind, axis, R, Pm, pi_hat, g, vh, vr, ar, S,
-                                             model_tau, gfull, Vw, Aw, Fw, Xw, ww, tw, zero, nog)
-            else:
-                T.slotine_li_ws(parent, kind, axis, R, Pm, pi_hat, g, vh, vr, ar, model_tau, Vw,
-                                Aw, Fw, ww, tw)
-            for t_ in range(nterm):
-                for i in range(n):
-                    th = theta[p_in + t_ * n + i]
-                    if terms[t_] == 0:
-                        model_tau[i] += th * vh[i]
-                    elif terms[t_] == 1:
-                        model_tau[i] += th * math.tanh(vh[i] / COULOMB_VELOCITY)
-                    else:
-                        model_tau[i] += th * ar[i]
-            for i in range(n):
-                model_tau[i] += arm_known[i] * ar[i]
-            smc_feedback(model_tau, S, kfb, ksw, inv_phi, tau_cmd)
             for c in range(p):
                 L_th[k, c] = theta[c]
+            sliding_law(parent, kind, axis, R, Pm, g, qu, vh, qd, qd_d, qdd_d, lam, kfb, ksw,
+                        inv_phi, p_ptr, p_row, p_val, pi0, p_in, terms, arm_known, theta,
+                        adaptive, gamma, lo, hi, inv_delta, floor, ceil, project, dt, S, tau_cmd,
+                        new_theta, vr, ar, w1, w2, pi_hat, model_tau, gfull, grad, Vw, Aw, Fw,
+                        Xw, ww, tw, zero, nog)
             for i in range(n):
                 L_S[k, i] = S[i]
             if adaptive:
-                for c in range(p_in):
-                    acc = 0.0
-                    for e in range(p_ptr[c], p_ptr[c + 1]):
-                        acc += p_val[e] * gfull[p_row[e]]
-                    grad[c] = acc
-                for t_ in range(nterm):
-                    for i in range(n):
-                        if terms[t_] == 0:
-                            xx = vh[i]
-                        elif terms[t_] == 1:
-                            xx = math.tanh(vh[i] / COULOMB_VELOCITY)
-                        else:
-                            xx = ar[i]
-                        grad[p_in + t_ * n + i] = xx * S[i]
-                adaptation_update(theta, grad, gamma, lo, hi, inv_delta, floor, ceil, dt,
-                                  project, new_theta)
                 for c in range(p):
                     theta[c] = new_theta[c]
         elif law == 2:  # PD+: M̂ q̈_d + Ĉ(q, q̇) q̇_d + ĝ − K_p e1 − K_d e2
