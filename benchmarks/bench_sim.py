@@ -4,7 +4,8 @@ fused compiled path and on the Pinocchio path, beside a MuJoCo Python PD loop in
 Robots: panda (``params=masses`` and ``full``), two_link_planar, ur5, kinova; each measurement
 is the median of 5 runs, the three loops interleaved so that machine load hits them alike. The
 MuJoCo loop is ``mj_step`` at 1 ms with joint torques in ``qfrc_applied`` and PD gains scaled to
-the effective inertia, on the same URDF (visual and collision elements stripped, since MuJoCo
+the effective inertia, with MuJoCo's default Euler integrator and, like for like with ofsmc's
+plant, with its RK4, on the same URDF (visual and collision elements stripped, since MuJoCo
 cannot read every mesh format; Panda's fingers stay free there).
 Target (issue 12): the fused loop ≥ 1.0× the MuJoCo loop on panda.
 Run: ``python benchmarks/bench_sim.py [--json]``.
@@ -44,7 +45,7 @@ def ofsmc_rtf(robot: str, params: str, path: str, repeat: int = 1) -> list[float
     return out
 
 
-def mujoco_rtf(robot: str, repeat: int = 1) -> list[float] | None:
+def mujoco_rtf(robot: str, repeat: int = 1, integrator: str = "Euler") -> list[float] | None:
     try:
         import mujoco
     except ImportError:
@@ -61,6 +62,7 @@ def mujoco_rtf(robot: str, repeat: int = 1) -> list[float] | None:
         path.write_text(text)
         model = mujoco.MjModel.from_xml_path(str(path))
     model.opt.timestep = 1e-3
+    model.opt.integrator = getattr(mujoco.mjtIntegrator, f"mjINT_{integrator.upper()}")
     data = mujoco.MjData(model)
     n = round(DURATION / 1e-3)
     nv = model.nv
@@ -95,16 +97,18 @@ def main(argv: list[str] | None = None) -> int:
     rows = []
     for robot, params in CASES:
         ofsmc_rtf(robot, params, "compiled")  # compile / load the kernels and the tree
-        fused, pin_path, mj = [], [], []
+        fused, pin_path, mj, mj4 = [], [], [], []
         for _ in range(REPEAT):  # interleaved
             fused += ofsmc_rtf(robot, params, "compiled")
             pin_path += ofsmc_rtf(robot, params, "pinocchio")
             m = mujoco_rtf(robot)
             if m is not None:
                 mj += m
+                mj4 += mujoco_rtf(robot, integrator="RK4") or []
         row = {"robot": robot, "params": params, "fused": statistics.median(fused),
                "pinocchio": statistics.median(pin_path),
-               "mujoco": statistics.median(mj) if mj else None}
+               "mujoco": statistics.median(mj) if mj else None,
+               "mujoco_rk4": statistics.median(mj4) if mj4 else None}
         rows.append(row)
     if "--json" in argv:
         print(json.dumps(rows))
@@ -112,11 +116,13 @@ def main(argv: list[str] | None = None) -> int:
     print(f"1 kHz AOFBSMC closed loop, {DURATION:g} s simulated, median of {REPEAT} interleaved "
           "runs, real-time factors")
     print(f"{'robot':16s} {'params':7s} {'fused':>8s} {'Pinocchio':>10s} {'MuJoCo PD':>10s} "
-          f"{'fused/MuJoCo':>13s} {'fused/Pinocchio':>16s}")
+          f"{'fused/MuJoCo':>13s} {'MuJoCo RK4':>11s} {'fused/RK4':>10s} "
+          f"{'fused/Pinocchio':>16s}")
     for r in rows:
-        mj = r["mujoco"]
+        mj, mj4 = r["mujoco"], r["mujoco_rk4"]
         print(f"{r['robot']:16s} {r['params']:7s} {r['fused']:7.1f}× {r['pinocchio']:9.1f}× "
-              + (f"{mj:9.1f}× {r['fused'] / mj:12.2f}×" if mj else f"{'—':>10s} {'—':>13s}")
+              + (f"{mj:9.1f}× {r['fused'] / mj:12.2f}× {mj4:10.1f}× {r['fused'] / mj4:9.2f}×"
+                 if mj else f"{'—':>10s} {'—':>13s} {'—':>11s} {'—':>10s}")
               + f" {r['fused'] / r['pinocchio']:15.2f}×")
     panda = [r for r in rows if r["robot"] == "panda" and r["mujoco"]]
     for r in panda:
