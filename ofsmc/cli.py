@@ -306,6 +306,7 @@ def cmd_run(args: argparse.Namespace) -> int:
                         "plot": None if plot_path is None else str(plot_path),
                         "message": result.message,
                         "real_time_factor": result.meta.get("real_time_factor"),
+                        "path": result.meta.get("path"),
                         "design_warnings": result.meta.get("design", {}).get("warnings", [])})
         print(json.dumps(json_safe(payload)))
     else:
@@ -499,7 +500,9 @@ def _print_metrics(scn, result, m: dict) -> None:
     print("  " + " " * 22 + "".join(f"{str(n)[:width]:>{width + 1}}" for n in names))
     for label, key, fmt in rows:
         print(f"  {label:22s}" + "".join(f"{fmt.format(x):>{width + 1}}" for x in m[key]))
-    print(f"  real-time factor {meta.get('real_time_factor', float('nan')):.1f}×")
+    path = {"compiled": "fused compiled loop", "pinocchio": "Pinocchio path"}.get(
+        meta.get("path"), "?")
+    print(f"  real-time factor {meta.get('real_time_factor', float('nan')):.1f}× ({path})")
 
 
 def _finite_list(arr: np.ndarray) -> list[float | None]:
