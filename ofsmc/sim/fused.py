@@ -80,7 +80,7 @@ class FusedPlan:
     p: int
 
 
-def plan_fused(plant_robot, controller, cfg, sensor, q0, v0) -> FusedPlan:
+def plan_fused(plant, controller, cfg, sensor, q0, v0) -> FusedPlan:
     """Compile the trees and gather the controller's and plant's numbers.
 
     Raises:
@@ -95,6 +95,7 @@ def plan_fused(plant_robot, controller, cfg, sensor, q0, v0) -> FusedPlan:
         ModelBasedObserver,
     )
 
+    plant_robot = plant.robot
     plant_tree = plant_robot.compiled_tree()
     ctl_robot = controller.robot
     ctl_tree = ctl_robot.compiled_tree()
@@ -106,8 +107,7 @@ def plan_fused(plant_robot, controller, cfg, sensor, q0, v0) -> FusedPlan:
     a["parent"], a["kind"], a["axis"] = plant_tree.parent, plant_tree.kind, plant_tree.axis
     a["rot"], a["pos"], a["g"] = plant_tree.rot, plant_tree.pos, plant_tree.gravity
     a["plant_pi"], a["plant_arm"] = plant_tree.pi, plant_tree.armature
-    plant = _plant_friction(plant_robot)
-    a["damp"], a["coul"], a["fric"] = plant[0], plant[1], plant[2]
+    a["damp"], a["coul"], a["fric"] = plant.damping, plant.coulomb, plant.friction
     a["ctl_arm"] = ctl_tree.armature
     is_ct = isinstance(controller, ComputedTorqueController)
     a["law"] = (1 if controller.variant == "ct" else 2) if is_ct else 0
@@ -200,13 +200,6 @@ def plan_fused(plant_robot, controller, cfg, sensor, q0, v0) -> FusedPlan:
 def reference_table(reference, n: int, dt: float) -> tuple[np.ndarray, ...]:
     """``(q_d, q̇_d, q̈_d)`` at the ``n`` samples ``k dt`` (contiguous ``(n, nv)`` arrays)."""
     return tuple(np.ascontiguousarray(x) for x in reference.sample(np.arange(n) * dt))
-
-
-def _plant_friction(robot) -> tuple[np.ndarray, np.ndarray, bool]:
-    from ofsmc.sim.loop import Plant
-
-    plant = Plant(robot)
-    return plant.damping, plant.coulomb, plant.friction
 
 
 def run_fused(plan: FusedPlan, logs: dict, k0: int, k1: int) -> tuple[int, int]:

@@ -198,7 +198,7 @@ def simulate(plant_robot, controller: Controller, config: SimConfig | None = Non
             "raise sim.max_log_bytes"
         )
     plant = Plant(plant_robot)
-    dt, h = cfg.dt, cfg.dt / cfg.substeps
+    dt = cfg.dt
     qd0, _, _ = controller.reference(0.0)
     q = qd0.copy() if cfg.q0 is None else as_vector("q0", cfg.q0, nv).copy()
     v = np.zeros(nv) if cfg.v0 is None else as_vector("v0", cfg.v0, nv).copy()
@@ -211,69 +211,23 @@ def simulate(plant_robot, controller: Controller, config: SimConfig | None = Non
         for name in ("q", "v", "q_meas", "tau_applied")
     }
     extra: dict[str, FloatArray] = {}
-    status, message, k_done = "ok", "", n
-    needs_v = controller.needs_velocity
-    step, measure, actuate, rk4 = controller.step, sensor.measure, sensor.actuate, plant.rk4
-    substeps = cfg.substeps
-    qmax, vmax = cfg.max_position, cfg.max_velocity
-    every = max(1, n // 100)
-    L_q, L_v, L_qm, L_ta = logs["q"], logs["v"], logs["q_meas"], logs["tau_applied"]
-    qmax2, vmax2 = qmax * qmax, vmax * vmax
-    signals = controller.signals
-    wall0 = time.perf_counter()
-    k = 0
     path = choose_path(cfg.path, plant_robot, controller)
-    wall_fused = 0.0
+    run = _run_compiled if path == "compiled" else _run_pinocchio
+    wall = 0.0
     errstate = np.errstate(over="ignore", invalid="ignore")  # divergence is a status, not noise
     errstate.__enter__()
     try:
-        if path == "compiled":
-            status, message, k_done, wall_fused = _run_compiled(
-                plant_robot, controller, cfg, sensor, q, v, logs, extra, progress)
-            n_loop = 0
-        else:
-            n_loop = n
-        for k in range(n_loop):
-            t = k * dt
-            q_meas = measure(k, q)
-            tau = step(t, q_meas, v if needs_v else None)
-            tau_applied = actuate(k, tau)
-            L_q[k] = q
-            L_v[k] = v
-            L_qm[k] = q_meas
-            L_ta[k] = tau_applied
-            if k == 0:  # the controller's signals (reference, τ, S, θ̂, estimates...)
-                for name, value in signals.items():
-                    extra[name] = np.empty((n, np.size(value)))
-                # time the loop from here: the first step may compile or load the kernels
-                wall0 = time.perf_counter()
-            for name, arr in extra.items():
-                arr[k] = signals[name]
-            for _ in range(substeps):
-                q, v = rk4(q, v, tau_applied, h)
-            if not (q @ q <= qmax2 and v @ v <= vmax2):  # also catches NaN
-                status = "diverged"
-                k_done = k + 1
-                message = (f"state left the bounds (‖q‖ ≤ {qmax:g} rad, ‖q̇‖ ≤ {vmax:g} rad/s) "
-                           f"or became non-finite after t = {t + dt:.4f} s")
-                log.warning("%s: %s", controller.name, message)
-                break
-            if progress is not None and k % every == 0:
-                progress(k, n)
-    except MeasurementError as err:  # the controller refused the sample: the loop diverged
-        status, k_done = "diverged", k
-        message = f"the controller rejected the sample at t = {k * dt:.4f} s: {err}"
-        log.warning("%s: %s", controller.name, message)
+        status, message, k_done, wall = run(plant, controller, cfg, sensor, q, v, logs, extra,
+                                            progress)
     except KeyboardInterrupt as err:
-        k = getattr(err, "k_done", k)
-        status, k_done = "interrupted", k
-        message = f"interrupted by the user at t = {k * dt:.4f} s"
+        k_done = getattr(err, "k_done", 0)
+        status = "interrupted"
+        message = f"interrupted by the user at t = {k_done * dt:.4f} s"
         log.warning(message)
     finally:
         errstate.__exit__(None, None, None)
     # a second Ctrl-C (or SIGTERM) must not lose the log: finish it first
     with deferred_interrupts("finishing the run's log"):
-        wall = time.perf_counter() - wall0 if path != "compiled" else wall_fused
         if progress is not None and status != "interrupted":
             progress(n, n)
 
@@ -342,13 +296,66 @@ def choose_path(path: str, plant_robot, controller) -> str:
     return "pinocchio"
 
 
-def _run_compiled(plant_robot, controller, cfg, sensor, q, v, logs, extra, progress):
-    """The fused loop; fills ``logs`` and ``extra`` like the Pinocchio path does."""
+def _run_pinocchio(plant, controller, cfg, sensor, q, v, logs, extra, progress):
+    """The loop on the controller's ``step`` and Pinocchio's ``aba`` (RK4) every sample; fills
+    ``logs`` and ``extra`` (the controller's signals). Returns ``(status, message, k_done,
+    wall)`` — the wall time from the second sample (the first may compile or load kernels) —
+    or raises ``KeyboardInterrupt`` with ``k_done`` set."""
+    n, dt, h = cfg.samples, cfg.dt, cfg.dt / cfg.substeps
+    status, message, k_done = "ok", "", n
+    needs_v = controller.needs_velocity
+    step, measure, actuate, rk4 = controller.step, sensor.measure, sensor.actuate, plant.rk4
+    substeps = cfg.substeps
+    qmax, vmax = cfg.max_position, cfg.max_velocity
+    every = max(1, n // 100)
+    L_q, L_v, L_qm, L_ta = logs["q"], logs["v"], logs["q_meas"], logs["tau_applied"]
+    qmax2, vmax2 = qmax * qmax, vmax * vmax
+    signals = controller.signals
+    wall0 = time.perf_counter()
+    k = 0
+    try:
+        for k in range(n):
+            t = k * dt
+            q_meas = measure(k, q)
+            tau = step(t, q_meas, v if needs_v else None)
+            tau_applied = actuate(k, tau)
+            L_q[k] = q
+            L_v[k] = v
+            L_qm[k] = q_meas
+            L_ta[k] = tau_applied
+            if k == 0:  # the controller's signals (reference, τ, S, θ̂, estimates...)
+                for name, value in signals.items():
+                    extra[name] = np.empty((n, np.size(value)))
+                wall0 = time.perf_counter()
+            for name, arr in extra.items():
+                arr[k] = signals[name]
+            for _ in range(substeps):
+                q, v = rk4(q, v, tau_applied, h)
+            if not (q @ q <= qmax2 and v @ v <= vmax2):  # also catches NaN
+                status = "diverged"
+                k_done = k + 1
+                message = (f"state left the bounds (‖q‖ ≤ {qmax:g} rad, ‖q̇‖ ≤ {vmax:g} rad/s) "
+                           f"or became non-finite after t = {t + dt:.4f} s")
+                log.warning("%s: %s", controller.name, message)
+                break
+            if progress is not None and k % every == 0:
+                progress(k, n)
+    except MeasurementError as err:  # the controller refused the sample: the loop diverged
+        status, k_done = "diverged", k
+        message = f"the controller rejected the sample at t = {k * dt:.4f} s: {err}"
+        log.warning("%s: %s", controller.name, message)
+    except KeyboardInterrupt:
+        raise _Interrupted(k) from None
+    return status, message, k_done, time.perf_counter() - wall0
+
+
+def _run_compiled(plant, controller, cfg, sensor, q, v, logs, extra, progress):
+    """The fused loop, with :func:`_run_pinocchio`'s contract."""
     from ofsmc.control.computed_torque import ComputedTorqueController
     from ofsmc.sim.fused import plan_fused, timed_chunks
 
-    n, nv = cfg.samples, plant_robot.nv
-    plan = plan_fused(plant_robot, controller, cfg, sensor, q, v)
+    n, nv = cfg.samples, plant.nv
+    plan = plan_fused(plant, controller, cfg, sensor, q, v)
     a = plan.arrays
     extra["q_d"], extra["qd_d"], extra["qdd_d"] = a["QD"], a["QDD"], a["QDDD"]
     has_obs = a["vel"] != 0
