@@ -28,7 +28,7 @@ import numpy as np
 from numba import njit
 
 from ofsmc.control.kernels import clip_into
-from ofsmc.control.law import TERM_CODES, compressed_columns, sliding_law
+from ofsmc.control.law import CompiledLaw, compressed_columns, sliding_law
 from ofsmc.dynamics import tree as T
 from ofsmc.observers.kernels import backward_difference, levant_update, propagate_and_read
 from ofsmc.robot.params import COULOMB_VELOCITY
@@ -100,7 +100,6 @@ def plan_fused(plant, controller, cfg, sensor, q0, v0) -> FusedPlan:
     ctl_robot = controller.robot
     ctl_tree = ctl_robot.compiled_tree()
     nv = plant_robot.nv
-    f = np.float64
     z = np.zeros(nv)
     obs = controller.observer
     a: dict = {}
@@ -111,40 +110,27 @@ def plan_fused(plant, controller, cfg, sensor, q0, v0) -> FusedPlan:
     a["ctl_arm"] = ctl_tree.armature
     is_ct = isinstance(controller, ComputedTorqueController)
     a["law"] = (1 if controller.variant == "ct" else 2) if is_ct else 0
-    if is_ct:
+    a["ct_pi"] = ctl_tree.pi
+    if is_ct:  # no θ̂: a one-entry dummy in the sliding law's slots
         a["kp"], a["kd"] = controller.gains_pd()
-        a["ct_pi"] = ctl_tree.pi
-        par_P, pi0, theta, p_in = np.zeros((10 * nv, 1)), ctl_tree.pi, np.zeros(1), 1
-        terms = np.zeros(0, dtype=np.int64)
         a["lam"] = a["kfb"] = a["ksw"] = a["inv_phi"] = z
-        adaptive = False
-        arm_known = z
-    else:
+        theta, adaptive = np.zeros(1), False
+        one = np.ones(1)
+        param = (*compressed_columns(np.zeros((10 * nv, 1))), ctl_tree.pi, 1,
+                 np.zeros(0, dtype=np.int64), z)
+        box = (one, -one, one, one, -one, one, False)
+    else:  # the same arrays the real-time step's compiled law takes
+        law = CompiledLaw(ctl_robot, controller.adaptation)
         a["kp"] = a["kd"] = z
-        a["ct_pi"] = ctl_tree.pi
-        par = ctl_robot.parameterization
-        par_P, pi0 = np.ascontiguousarray(par.P, dtype=f), np.ascontiguousarray(par.pi0, f)
-        p_in = par.inertial_size
-        terms = np.array([TERM_CODES[t] for t in par.joint_terms], dtype=np.int64)
-        theta = np.ascontiguousarray(controller.theta_hat, dtype=f).copy()
+        theta = np.ascontiguousarray(controller.theta_hat, dtype=float).copy()
         gains = controller.gains.vectors(nv)
         a["lam"], a["kfb"], a["ksw"] = gains[0], gains[1], gains[2]
         a["inv_phi"] = 1.0 / gains[3]
-        adaptive = controller.adaptation is not None
-        known = ctl_robot.known_armature()
-        arm_known = z if known is None else known
-    a["p_ptr"], a["p_row"], a["p_val"] = compressed_columns(par_P[:, :p_in] if not is_ct else par_P)
-    a["pi0"], a["p_in"], a["terms"], a["arm_known"] = pi0, p_in, terms, arm_known
+        adaptive, param, box = law.adaptive, law.param, law.box
+    (a["p_ptr"], a["p_row"], a["p_val"], a["pi0"], a["p_in"], a["terms"],
+     a["arm_known"]) = param
+    (a["gamma"], a["lo"], a["hi"], a["inv_delta"], a["floor"], a["ceil"], a["project"]) = box
     p = theta.size
-    if adaptive:
-        lo, hi, inv_delta, floor, ceil, project = controller.adaptation.box()
-        a["gamma"] = controller.adaptation.gamma
-        a["lo"], a["hi"], a["inv_delta"], a["floor"], a["ceil"] = lo, hi, inv_delta, floor, ceil
-        a["project"] = bool(project)
-    else:
-        one = np.ones(p)
-        a["gamma"], a["lo"], a["hi"], a["inv_delta"] = one, -one, one, one
-        a["floor"], a["ceil"], a["project"] = -one, one, False
     a["adaptive"] = adaptive
     a["tau_max"] = controller.limit.tau_max
     a["limit_on"] = controller.limit.active
