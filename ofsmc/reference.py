@@ -35,6 +35,12 @@ class Reference(ABC):
     def __call__(self, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
         """``(q_d, q̇_d, q̈_d)`` at time ``t`` [s]: [rad], [rad/s], [rad/s²]."""
 
+    def compiled(self) -> tuple[int, FloatArray]:
+        """``(code, parameters)`` of this reference's compiled form in the real-time step
+        (:mod:`ofsmc.control.realtime`): 1 a sinusoid, 2 the filtered square wave; ``0`` means
+        none, and the step calls the reference from Python."""
+        return 0, np.zeros(0)
+
     def sample(self, times: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Stack the reference at ``times``: three arrays of shape ``(len(times), nv)``."""
         rows = [self(float(t)) for t in np.asarray(times, dtype=float)]
@@ -124,6 +130,9 @@ class FilteredSquareWave(Reference):
                          q, qd, qdd)
         return q, qd, qdd
 
+    def compiled(self) -> tuple[int, FloatArray]:
+        return 2, np.concatenate([[self.omega_n, 0.5 * self.period], self._amp, self._off])
+
     def sample(self, times: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
         times = np.ascontiguousarray(times, dtype=float)
         Q, QD, QDD = (np.empty((times.size, self.nv)) for _ in range(3))
@@ -190,6 +199,10 @@ class Sinusoid(Reference):
         _sinusoid(float(t), self._w, self.phase, self.offset, self.amplitude, self._aw,
                   self._neg_aww, q, qd, qdd)
         return q, qd, qdd
+
+    def compiled(self) -> tuple[int, FloatArray]:
+        return 1, np.concatenate([self._w, self.phase, self.offset, self.amplitude, self._aw,
+                                  self._neg_aww])
 
     def sample(self, times: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
         times = np.ascontiguousarray(times, dtype=float)

@@ -226,3 +226,37 @@ def test_joint_terms_in_theta_and_a_payload_match(controller) -> None:
     a, b = _both(scn, 3.0)
     assert b.meta["path"] == "compiled" and a.status == b.status == "ok"
     assert np.abs(a.signals["q"] - b.signals["q"]).max() <= 1e-9
+
+
+def test_a_batch_in_one_compiled_call_gives_each_run_alone(monkeypatch) -> None:
+    """simulate_many: runs of different controllers, seeds, durations and robots, one that
+    diverges and one on the Pinocchio path (the SMO) — each result bit-identical to the run
+    alone, and the fused ones advanced together (one compiled call per chunk and signature)."""
+    from ofsmc.scenarios import PAPER_NOISE
+    from ofsmc.sim import fused, simulate_many
+
+    specs = [("panda", "aofbsmc", 1.5, 1), ("panda", "smc", 1.0, 2), ("panda", "ct", 1.5, 3),
+             ("ur5", "asmc", 1.2, 4), ("two_link_planar", "smo-asmc", 0.3, 5)]
+    scns = [dataclasses.replace(default_scenario(r, c),
+                                sim=SimConfig(duration=d, noise=PAPER_NOISE, seed=s))
+            for r, c, d, s in specs]
+    scns.append(dataclasses.replace(PAPER_SCENARIOS["eps-0.05-nolimit"],
+                                    sim=dataclasses.replace(
+                                        PAPER_SCENARIOS["eps-0.05-nolimit"].sim, duration=4.0)))
+    alone = []
+    for scn in scns:
+        plant, ctl, sim = build(scn)
+        alone.append(simulate(plant, ctl, sim))
+    calls = []
+    real = fused._chunk_many
+    monkeypatch.setattr(fused, "_chunk_many", lambda *a: calls.append(len(a[0])) or real(*a))
+    runs = [(*build(scn), None) for scn in scns]
+    together = simulate_many(runs)
+    assert [r.meta["path"] for r in together] == [r.meta["path"] for r in alone]
+    assert together[4].meta["path"] == "pinocchio" and together[5].status == "diverged"
+    assert max(calls) >= 3  # several loops advanced in one call
+    for a, b in zip(alone, together, strict=True):
+        assert (a.status, a.t_end) == (b.status, b.t_end)
+        assert a.signals.keys() == b.signals.keys()
+        for key in a.signals:
+            np.testing.assert_array_equal(a.signals[key], b.signals[key], err_msg=key)

@@ -122,11 +122,14 @@ def test_time_must_increase():
     ctl.step(1.001, np.zeros(2), np.zeros(2))
 
 
-def test_an_absurd_finite_sample_is_refused():
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled-step", "python-step"])
+def test_an_absurd_finite_sample_is_refused(compiled):
     """A finite position far outside any joint's range: refused, θ̂ and observer kept."""
     ctl = controller("aofbsmc")
+    ctl.step_mode = "compiled" if compiled else "kernels"
     ctl.reset(np.zeros(2))
     ctl.step(0.0, np.zeros(2))
+    assert (ctl.__dict__.get("_rt") is not None) == compiled
     theta = ctl.theta_hat.copy()
     e_hat = ctl.observer.e_hat
     with pytest.raises(MeasurementError, match=r"beyond the plausible range \|q\| ≤ 1000"):
@@ -136,17 +139,20 @@ def test_an_absurd_finite_sample_is_refused():
     assert np.all(np.isfinite(ctl.step(1e-3, np.zeros(2))))
 
 
-def test_a_sample_whose_torque_overflows_is_rolled_back():
-    """Within the plausible range but overflowing the law (θ̂ huge): state restored."""
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled-step", "python-step"])
+def test_a_sample_whose_torque_overflows_is_rolled_back(compiled):
+    """Within the plausible range but overflowing the law (θ̂ huge): state restored, the
+    time not advanced (the same t is accepted next)."""
     ctl = controller("asmc")
+    ctl.step_mode = "compiled" if compiled else "kernels"
     ctl.reset(np.zeros(2))
     ctl.step(0.0, np.zeros(2), np.zeros(2))
     ctl.theta_hat = np.array([1e305, 1e305])
-    before = dict(ctl.__dict__)
     with pytest.raises(MeasurementError, match="non-finite torque or state; it was rejected"):
         ctl.step(1e-3, np.array([1.0, 1.0]), np.array([1e3, 1e3]))
-    assert ctl.__dict__.keys() == before.keys()
-    assert ctl.theta_hat is before["theta_hat"] and ctl._t_last == 0.0
+    np.testing.assert_array_equal(ctl.theta_hat, [1e305, 1e305])
+    ctl.theta_hat = np.array([1.0, 2.0])
+    assert np.all(np.isfinite(ctl.step(1e-3, np.zeros(2), np.zeros(2))))
 
 
 # ------------------------------------------------------------------ 2. wrong-length measurement

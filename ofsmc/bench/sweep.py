@@ -220,14 +220,22 @@ def _scenario(row: BenchRow, *, limits: bool = True):
 
 
 def run_batch(rows: list[BenchRow]) -> list[dict[str, Any]]:
-    """Run rows one after the other in this process (one robot's rows share its load and its
-    compiled tree): the unit of work the executors send to a worker."""
-    out = []
+    """Run rows of one robot in this process — the unit of work the executors send to a
+    worker. The rows share the robot's load and compiled tree, and those on the compiled path
+    run side by side in one compiled call per chunk (:func:`ofsmc.sim.simulate_many`); a row's
+    wall time is its share of the batch's."""
+    from ofsmc.scenarios.base import build
+    from ofsmc.sim import simulate_many
+
+    runs = []
     for row in rows:
-        out.append(run_row(row))
-        if out[-1]["status"] == "interrupted":
-            break
-    return out
+        scn = _scenario(row)
+        plant, controller, sim = build(scn)
+        runs.append((plant, controller, sim, {"scenario": scn.to_dict(),
+                                              "scenario_name": scn.name}))
+    results = simulate_many(runs)
+    return [_table_row(row, result, result.meta["wall_time"])
+            for row, result in zip(rows, results, strict=True)]
 
 
 def run_row(row: BenchRow) -> dict[str, Any]:
@@ -236,7 +244,10 @@ def run_row(row: BenchRow) -> dict[str, Any]:
 
     t0 = time.perf_counter()
     result = run_scenario(_scenario(row), design=False)
-    wall = time.perf_counter() - t0
+    return _table_row(row, result, time.perf_counter() - t0)
+
+
+def _table_row(row: BenchRow, result, wall: float) -> dict[str, Any]:
     m = result.metrics()
 
     def worst(key: str) -> float | None:

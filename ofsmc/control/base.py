@@ -93,6 +93,21 @@ class Controller(ABC):
         the controller's state restored: one bad sample never poisons θ̂ or an observer, and
         the caller can hold the last torque or stop.
         """
+        t, q_measured, v_measured = self._check_sample(t, q_measured, v_measured)
+        saved = self._save()
+        try:
+            tau = self._step(t, q_measured, v_measured)
+        except BaseException:
+            self._restore(saved)
+            raise
+        if not (finite_sq(self.signals["tau_cmd"]) and self._state_is_finite()):
+            self._restore(saved)
+            raise self._rejected(t, q_measured)
+        self._t_last = t
+        return tau
+
+    def _check_sample(self, t, q_measured, v_measured) -> tuple:
+        """``(t, q, q̇)`` checked as :meth:`step` says (float64 vectors), or the error."""
         if not hasattr(self, "_t0"):
             raise ConfigError(
                 f"{self.name}: call reset(q0) with the robot's current position before the first "
@@ -116,20 +131,13 @@ class Controller(ABC):
                                    symbol="q̇", rule="max_velocity")
         elif self.observer is None:
             raise ConfigError(f"{self.name} has no velocity observer, so step() needs v_measured")
-        saved = self._save()
-        try:
-            tau = self._step(t, q_measured, v_measured)
-        except BaseException:
-            self._restore(saved)
-            raise
-        if not (finite_sq(self.signals["tau_cmd"]) and self._state_is_finite()):
-            self._restore(saved)
-            raise MeasurementError(
-                f"{self.name}: the sample at t={t:g} s (q_measured={q_measured}) gives a "
-                "non-finite torque or state; it was rejected and the state kept"
-            )
-        self._t_last = t
-        return tau
+        return t, q_measured, v_measured
+
+    def _rejected(self, t: float, q_measured) -> MeasurementError:
+        return MeasurementError(
+            f"{self.name}: the sample at t={t:g} s (q_measured={q_measured}) gives a "
+            "non-finite torque or state; it was rejected and the state kept"
+        )
 
     def _save(self) -> tuple:
         # Every law here assigns new arrays to its state (never writes into them), so shallow

@@ -12,6 +12,7 @@ the linear observer itself).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -20,7 +21,7 @@ from ofsmc._validation import FloatArray, as_vector, broadcast_vector, require_p
 from ofsmc.control import kernels
 from ofsmc.control.base import Controller
 from ofsmc.control.shared import GradientAdaptation, SmoothProjection
-from ofsmc.errors import ConfigError
+from ofsmc.errors import ConfigError, MeasurementError
 from ofsmc.observers.base import Observer
 from ofsmc.reference import Reference
 
@@ -142,9 +143,110 @@ class SlidingModeController(Controller):
         self.name = name or {(False, False): "smc", (False, True): "ofbsmc",
                              (True, False): "asmc", (True, True): "aofbsmc"}[(adaptive, of)]
 
+    #: how :meth:`step` runs (set on the instance before :meth:`reset`):
+    #:
+    #: - ``"compiled"`` (default): one compiled call (:mod:`ofsmc.control.realtime`) when the
+    #:   robot's tree compiles and the velocity source has a compiled form, else ``"kernels"``;
+    #: - ``"kernels"``: the same compiled functions called one by one from Python;
+    #: - ``"pinocchio"``: the law on Pinocchio's regressor (``computeJointTorqueRegressor``),
+    #:   the independent reference (``SimConfig.path="pinocchio"`` runs it).
+    #:
+    #: The compiled step keeps θ̂ and the observer's state in its own buffers; :attr:`theta_hat`,
+    #: :attr:`signals` and :attr:`observer` read them.
+    step_mode: str = "compiled"
+    STEP_MODES = ("compiled", "kernels", "pinocchio")
+
     def reset(self, q0: FloatArray, v0: FloatArray | None = None, t0: float = 0.0) -> None:
+        self.__dict__.pop("_rt", None)
         super().reset(q0, v0, t0)
         self.theta_hat = self.theta0.copy()
+        if self.step_mode not in self.STEP_MODES:
+            raise ConfigError(f"step_mode={self.step_mode!r} is unknown; expected one of "
+                              f"{', '.join(self.STEP_MODES)}")
+        rt = self._realtime() if self.step_mode == "compiled" else None
+        if rt is not None:
+            q0v = np.ascontiguousarray(q0, dtype=float)
+            ref0 = self.reference(self._t0)
+            v_obs0 = ref0[1].copy() if v0 is None else np.asarray(v0, dtype=float).copy()
+            rt.reset(q0v, v_obs0, ref0, self._t0, self.theta_hat)
+            self.__dict__["_rt"] = rt
+
+    def _realtime(self):
+        rt = self.__dict__.get("_rt_built")
+        if rt is None:
+            from ofsmc.control.realtime import realtime_step_for
+
+            rt = realtime_step_for(self) or False
+            self.__dict__["_rt_built"] = rt
+        return rt or None
+
+    @property
+    def theta_hat(self) -> FloatArray:
+        """The current estimate θ̂ (a copy when the step is compiled)."""
+        rt = self.__dict__.get("_rt")
+        return self.__dict__["_theta_hat"] if rt is None else rt.theta.copy()
+
+    @theta_hat.setter
+    def theta_hat(self, value: FloatArray) -> None:
+        rt = self.__dict__.get("_rt")
+        if rt is None:
+            self.__dict__["_theta_hat"] = value
+        else:
+            rt.theta[:] = as_vector("theta_hat", value, rt.p)
+
+    @property
+    def observer(self):
+        """The velocity source (after compiled steps, brought up to date when read)."""
+        obs = self.__dict__["_observer"]
+        rt = self.__dict__.get("_rt")
+        if rt is not None and obs is not None:
+            rt.sync_observer(obs)
+        return obs
+
+    @observer.setter
+    def observer(self, value) -> None:
+        self.__dict__["_observer"] = value
+
+    @property
+    def signals(self):
+        """The last step's signals (name → array); see :class:`Controller`."""
+        rt = self.__dict__.get("_rt")
+        return self.__dict__["_signals"] if rt is None else rt.signals
+
+    @signals.setter
+    def signals(self, value) -> None:
+        self.__dict__["_signals"] = value
+
+    def step(self, t: float, q_measured, v_measured=None) -> FloatArray:
+        rt = self.__dict__.get("_rt")
+        if rt is None:
+            return super().step(t, q_measured, v_measured)
+        n = rt.n
+        q = q_measured
+        if not (type(q) is np.ndarray and q.dtype == np.float64 and q.shape == (n,)
+                and q.flags.c_contiguous):
+            q = as_vector("q_measured", q, n, error=MeasurementError)
+        v = rt.empty
+        if v_measured is not None:
+            v = v_measured
+            if not (type(v) is np.ndarray and v.dtype == np.float64 and v.shape == (n,)
+                    and v.flags.c_contiguous):
+                v = as_vector("v_measured", v, n, error=MeasurementError)
+        try:
+            tf = float(t)
+        except (TypeError, ValueError):
+            tf = math.nan
+        out = np.empty(rt.out.size)
+        if rt.ref_code == 0:
+            out[3 * n:4 * n], out[4 * n:5 * n], out[5 * n:6 * n] = self.reference(tf)
+        code = rt.kernel(tf, q, v, self.max_position, self.max_velocity, rt.F, rt.I, rt.X,
+                             rt.XI, rt.W, out)
+        if code:  # the Python checks say what was wrong (the same messages as the slow path)
+            self._t_last = None if rt.XI[3] == 0 else float(rt.X[1])
+            t, q, _ = self._check_sample(t, q_measured, v_measured)
+            raise self._rejected(t, q)
+        rt.out = out
+        return out[:n]
 
     def lyapunov_spec(self) -> tuple[FloatArray, FloatArray | None]:
         return self._lam.copy(), self.gamma
@@ -167,7 +269,7 @@ class SlidingModeController(Controller):
 
     def _control(self, t: float, q_meas: FloatArray, q: FloatArray, v: FloatArray,
                  qd: FloatArray, qd_d: FloatArray, qdd_d: FloatArray) -> FloatArray:
-        law = self._law()
+        law = self._law() if self.step_mode != "pinocchio" else False
         if law:  # the same compiled function the fused loop runs
             from ofsmc.control.law import sliding_law_at
 

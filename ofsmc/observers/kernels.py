@@ -6,7 +6,7 @@ import math
 
 from numba import njit
 
-__all__ = ["backward_difference", "levant_update", "propagate_and_read"]
+__all__ = ["backward_difference", "levant_update", "propagate_and_read", "velocity_source"]
 
 
 @njit(cache=True)
@@ -58,3 +58,44 @@ def levant_update(z0, z1, held, k0, k1, h, substeps):
             nz0 = z0[i] + h * (-k1[i] * math.sqrt(abs(d)) * sg + z1[i])
             z1[i] = z1[i] - h * k0[i] * sg
             z0[i] = nz0
+
+
+@njit(cache=True)
+def velocity_source(vel, flags, qm, v, dt, vd0, prev, x, Ad, Bd, held, Fd, f_held, qd, qd_d,
+                    z0, z1, lev_k0, lev_k1, lev_h, lev_sub, x_out, e1, qh, vh):
+    """One sample of the velocity source ``vel`` (0 measured, 1 backward difference, 2 the
+    linear observer (9), 4 the same with its model's acceleration (26), 3 Levant), in place on
+    its state, into ``qh, vh``. ``flags[1]`` says the source has seen a sample, ``flags[2]``
+    that (26)'s acceleration term is held. The fused loop and the compiled real-time step run
+    this same function."""
+    n = qm.size
+    if vel == 0:
+        for i in range(n):
+            qh[i] = qm[i]
+            vh[i] = v[i]
+    elif vel == 1:  # backward difference; the first sample gives the initial velocity
+        if flags[1] == 0:
+            for i in range(n):
+                vh[i] = vd0[i]
+                prev[i] = qm[i]
+        else:
+            backward_difference(qm, prev, dt, vh)
+        for i in range(n):
+            qh[i] = qm[i]
+        flags[1] = 1
+    elif vel == 2 or vel == 4:  # linear observer (9) [+ the model's acceleration (26)]
+        propagate_and_read(x, Ad, Bd, held, Fd, f_held, flags[1] == 1, flags[2] == 1, qm, qd,
+                           qd_d, x_out, e1, qh, vh)
+        for i in range(2 * n):
+            x[i] = x_out[i]
+        for i in range(n):
+            held[i] = e1[i]
+        flags[1] = 1
+    else:  # Levant, Euler substeps against the held measurement
+        if flags[1] == 1:
+            levant_update(z0, z1, held, lev_k0, lev_k1, lev_h, lev_sub)
+        for i in range(n):
+            held[i] = qm[i]
+            qh[i] = z0[i]
+            vh[i] = z1[i]
+        flags[1] = 1

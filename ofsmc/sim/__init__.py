@@ -1,9 +1,9 @@
 """Closed-loop simulation, measurement and actuation models, results and metrics."""
 
-from ofsmc.sim.loop import Plant, SimConfig, simulate
+from ofsmc.sim.loop import Plant, SimConfig, simulate, simulate_many
 from ofsmc.sim.metrics import compute_metrics
 from ofsmc.sim.result import Result, load_result
 from ofsmc.sim.sensors import NoiseConfig, Sensor
 
 __all__ = ["NoiseConfig", "Plant", "Result", "Sensor", "SimConfig", "compute_metrics",
-           "load_result", "simulate"]
+           "load_result", "simulate", "simulate_many"]

@@ -30,11 +30,12 @@ from numba import njit
 from ofsmc.control.kernels import clip_into
 from ofsmc.control.law import CompiledLaw, compressed_columns, sliding_law
 from ofsmc.dynamics import tree as T
-from ofsmc.observers.kernels import backward_difference, levant_update, propagate_and_read
+from ofsmc.observers.kernels import velocity_source
 from ofsmc.robot.params import COULOMB_VELOCITY
 from ofsmc.sim.kernels import combine, stage
 
-__all__ = ["FusedPlan", "fused_support", "plan_fused", "run_fused"]
+__all__ = ["FusedPlan", "fused_args", "fused_support", "plan_fused", "run_fused",
+           "timed_chunks", "timed_chunks_many"]
 
 #: velocity sources of the fused loop
 _VEL = {"true": 0, "difference": 1, "linear": 2, "levant": 3}
@@ -188,12 +189,11 @@ def reference_table(reference, n: int, dt: float) -> tuple[np.ndarray, ...]:
     return tuple(np.ascontiguousarray(x) for x in reference.sample(np.arange(n) * dt))
 
 
-def run_fused(plan: FusedPlan, logs: dict, k0: int, k1: int) -> tuple[int, int]:
-    """Run samples ``[k0, k1)``; return ``(status, k_done)`` (status 0 ok, 1 state out of
-    bounds, 2 a rejected sample)."""
+def fused_args(plan: FusedPlan, logs: dict) -> tuple:
+    """The arguments of the compiled loop after ``(k0, k1)``: the plan's arrays, its state and
+    the log buffers (one tuple, also the item of a batch)."""
     a, st = plan.arrays, plan.arrays["state"]
-    return _chunk(
-        k0, k1, a["parent"], a["kind"], a["axis"], a["rot"], a["pos"], a["g"], a["plant_pi"],
+    return (a["parent"], a["kind"], a["axis"], a["rot"], a["pos"], a["g"], a["plant_pi"],
         a["plant_arm"], a["damp"], a["coul"], a["fric"], a["ctl_arm"], a["law"], a["kp"],
         a["kd"], a["ct_pi"], a["p_ptr"], a["p_row"], a["p_val"], a["pi0"], a["p_in"],
         a["terms"], a["arm_known"], a["lam"],
@@ -209,24 +209,71 @@ def run_fused(plan: FusedPlan, logs: dict, k0: int, k1: int) -> tuple[int, int]:
         logs["theta_hat"], logs["q_hat"], logs["v_hat"])
 
 
+def run_fused(plan: FusedPlan, logs: dict, k0: int, k1: int) -> tuple[int, int]:
+    """Run samples ``[k0, k1)``; return ``(status, k_done)`` (status 0 ok, 1 state out of
+    bounds, 2 a rejected sample)."""
+    return _chunk(k0, k1, *fused_args(plan, logs))
+
+
 def timed_chunks(plan: FusedPlan, logs: dict, n: int, progress=None):
     """Run the whole loop in chunks; returns ``(status, k_done, wall)``, or raises
     ``KeyboardInterrupt`` with ``.k_done`` set (the samples before it are logged)."""
-    # chunks of ~1 % of the run but at least 1000 samples: a call unpacks ~80 arguments
-    # (tens of µs), so finer chunks would cost more than the progress bar gains
-    every = max(1000, n // 100)
-    status, k = run_fused(plan, logs, 0, min(1, n))  # the first call may compile or load
+    codes, k_done, wall = timed_chunks_many([plan], [logs], [n], progress)
+    return int(codes[0]), int(k_done[0]), wall
+
+
+def timed_chunks_many(plans: list[FusedPlan], logs: list[dict], ns: list[int], progress=None):
+    """Several loops side by side: each chunk is **one** compiled call that advances every
+    unfinished loop by up to ``every`` samples (:func:`_chunk_many`), so a batch of a sweep's
+    rows pays the call's unpacking once per chunk, not once per row. Returns ``(codes, k_done,
+    wall)`` as arrays per loop, or raises ``KeyboardInterrupt`` with ``.k_done`` (a list)."""
+    import numba
+
+    groups: dict = {}  # one typed list per argument signature (a typed list holds one type)
+    for i, (plan, lg) in enumerate(zip(plans, logs, strict=True)):
+        args = fused_args(plan, lg)
+        key = str(numba.typeof(args))
+        groups.setdefault(key, ([], numba.typed.List()))
+        groups[key][0].append(i)
+        groups[key][1].append(args)
+    m = len(plans)
+    n_arr = np.asarray(ns, dtype=np.int64)
+    codes, k_done = np.zeros(m, dtype=np.int64), np.zeros(m, dtype=np.int64)
+    # chunks of ~1 % of the longest run but at least 1000 samples
+    every = max(1000, int(n_arr.max()) // 100) if m else 1000
+    total = int(n_arr.sum())
+
+    def advance(limit: int) -> None:
+        for idx, lst in groups.values():
+            sel = np.asarray(idx)
+            c, k = codes[sel].copy(), k_done[sel].copy()
+            _chunk_many(lst, limit, n_arr[sel], c, k)
+            codes[sel], k_done[sel] = c, k
+
+    advance(1)  # the first call may compile or load
     wall0 = time.perf_counter()
-    k_done = k
     try:
-        while status == 0 and k_done < n:
-            status, k_done = run_fused(plan, logs, k_done, min(n, k_done + every))
+        limit = 1
+        while np.any((codes == 0) & (k_done < n_arr)):
+            limit += every
+            advance(limit)
             if progress is not None:
-                progress(k_done, n)
+                progress(int(np.minimum(k_done, n_arr).sum()), total)
     except KeyboardInterrupt as err:
-        err.k_done = k_done  # type: ignore[attr-defined]
+        err.k_done = k_done.tolist() if m > 1 else int(k_done[0])  # type: ignore[attr-defined]
         raise
-    return status, k_done, time.perf_counter() - wall0
+    return codes, k_done, time.perf_counter() - wall0
+
+
+@njit(cache=True)
+def _chunk_many(args, limit, n, codes, k_done):
+    """Advance each loop of the batch to sample ``min(limit, n[i])`` unless it has stopped."""
+    for i in range(len(args)):
+        if codes[i] != 0 or k_done[i] >= n[i]:
+            continue
+        code, k = _chunk(k_done[i], min(limit, n[i]), *args[i])
+        codes[i] = code
+        k_done[i] = k
 
 
 @njit(cache=True)
@@ -307,36 +354,8 @@ def _chunk(k0, k1, parent, kind, axis, rot, pos, g, plant_pi, plant_arm, damp, c
         if bad:
             return 2, k
         # -------------------------------------------------- velocity source
-        if vel == 0:
-            for i in range(n):
-                qh[i] = qm[i]
-                vh[i] = v[i]
-        elif vel == 1:  # backward difference
-            if flags[1] == 0:
-                for i in range(n):
-                    vh[i] = vd0[i]
-                    prev[i] = qm[i]
-            else:
-                backward_difference(qm, prev, dt, vh)
-            for i in range(n):
-                qh[i] = qm[i]
-            flags[1] = 1
-        elif vel == 2 or vel == 4:  # linear observer (9) [+ the model's acceleration (26)]
-            propagate_and_read(x, Ad, Bd, held, Fd, f_held, flags[1] == 1, flags[2] == 1, qm,
-                               qd, qd_d, x_out, e1, qh, vh)
-            for i in range(2 * n):
-                x[i] = x_out[i]
-            for i in range(n):
-                held[i] = e1[i]
-            flags[1] = 1
-        else:  # Levant, Euler substeps against the held measurement
-            if flags[1] == 1:
-                levant_update(z0, z1, held, lev_k0, lev_k1, lev_h, lev_sub)
-            for i in range(n):
-                held[i] = qm[i]
-                qh[i] = z0[i]
-                vh[i] = z1[i]
-            flags[1] = 1
+        velocity_source(vel, flags, qm, v, dt, vd0, prev, x, Ad, Bd, held, Fd, f_held, qd, qd_d,
+                        z0, z1, lev_k0, lev_k1, lev_h, lev_sub, x_out, e1, qh, vh)
         qu = qh if output_feedback else qm
         # -------------------------------------------------- the law
         T.joint_transforms(parent, kind, axis, rot, pos, qm, R, Pm)

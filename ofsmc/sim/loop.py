@@ -12,7 +12,9 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Callable
+from contextlib import contextmanager
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -26,7 +28,7 @@ from ofsmc.sim.kernels import combine, minus_friction, stage
 from ofsmc.sim.result import Result
 from ofsmc.sim.sensors import NoiseConfig, Sensor
 
-__all__ = ["PATHS", "Plant", "SimConfig", "choose_path", "simulate"]
+__all__ = ["PATHS", "Plant", "SimConfig", "choose_path", "simulate", "simulate_many"]
 
 log = logging.getLogger(__name__)
 
@@ -197,35 +199,125 @@ def simulate(plant_robot, controller: Controller, config: SimConfig | None = Non
             f"{cfg.max_log_bytes / 1e9:.3g} GB: shorten the run, raise the control period, or "
             "raise sim.max_log_bytes"
         )
+    prep = _prepare(plant_robot, controller, cfg, meta)
+    run = _run_compiled if prep.path == "compiled" else _run_pinocchio
+    with _quiet_overflow():
+        try:
+            outcome = run(prep.plant, controller, cfg, prep.sensor, prep.q, prep.v, prep.logs,
+                          prep.extra, progress)
+        except KeyboardInterrupt as err:
+            outcome = _interrupted(err, cfg.dt)
+    return _finish(prep, *outcome, progress=progress)
+
+
+def simulate_many(runs: list[tuple], *, progress: Callable[[int, int], None] | None = None
+                  ) -> list[Result]:
+    """Run several closed loops ``(plant_robot, controller, config, meta)``; those on the
+    compiled path go through **one** compiled call per chunk (their loops side by side in
+    :func:`ofsmc.sim.fused.run_fused_many`), the others one after the other. The results are
+    those :func:`simulate` gives each run alone (the same arithmetic, sample by sample).
+    ``progress(k, n)`` follows the compiled batch. An interrupt marks every unfinished run
+    ``interrupted`` (logs kept)."""
+    preps = [_prepare(plant, ctl, cfg or SimConfig(), meta) for plant, ctl, cfg, meta in runs]
+    outcomes: list = [None] * len(preps)
+    fused = [i for i, p in enumerate(preps) if p.path == "compiled"]
+    with _quiet_overflow():
+        if fused:
+            outcomes_f = _run_compiled_many([preps[i] for i in fused], progress)
+            for i, o in zip(fused, outcomes_f, strict=True):
+                outcomes[i] = o
+        for i, p in enumerate(preps):
+            if outcomes[i] is not None:
+                continue
+            if any(o is not None and o[0] == "interrupted" for o in outcomes):
+                outcomes[i] = ("interrupted", "interrupted by the user before it started", 0,
+                               0.0)
+                continue
+            try:
+                outcomes[i] = _run_pinocchio(p.plant, p.controller, p.cfg, p.sensor, p.q, p.v,
+                                             p.logs, p.extra, None)
+            except KeyboardInterrupt as err:
+                outcomes[i] = _interrupted(err, p.cfg.dt)
+    return [_finish(p, *o) for p, o in zip(preps, outcomes, strict=True)]
+
+
+@dataclass
+class _Prepared:
+    """A run set up and not yet started: its plant, sensor, initial state and log buffers."""
+
+    plant_robot: Any
+    controller: Controller
+    cfg: SimConfig
+    meta: dict | None
+    plant: Plant
+    sensor: Sensor
+    q: FloatArray
+    v: FloatArray
+    logs: dict
+    extra: dict
+    path: str
+    step_mode: str | None  # the controller's own, restored at the end
+
+
+def _prepare(plant_robot, controller: Controller, cfg: SimConfig, meta: dict | None
+             ) -> _Prepared:
+    nv = plant_robot.nv
+    if controller.robot.nv != nv:
+        raise ShapeError(f"controller has {controller.robot.nv} joints, plant has {nv}")
+    n = cfg.samples
+    need = log_bytes(n, nv, controller.robot.parameterization.size)
+    if need > cfg.max_log_bytes:
+        raise ConfigError(
+            f"duration={cfg.duration:g} s at dt={cfg.dt:g} s is {n:,} samples; their log would "
+            f"take about {need / 1e9:.3g} GB of memory, above max_log_bytes="
+            f"{cfg.max_log_bytes / 1e9:.3g} GB: shorten the run, raise the control period, or "
+            "raise sim.max_log_bytes"
+        )
     plant = Plant(plant_robot)
-    dt = cfg.dt
     qd0, _, _ = controller.reference(0.0)
     q = qd0.copy() if cfg.q0 is None else as_vector("q0", cfg.q0, nv).copy()
     v = np.zeros(nv) if cfg.v0 is None else as_vector("v0", cfg.v0, nv).copy()
     sensor = Sensor(cfg.noise, nv, n, cfg.seed)
+    path = choose_path(cfg.path, plant_robot, controller)
+    mode = getattr(controller, "step_mode", None)
+    if path == "pinocchio" and mode is not None:
+        # the Pinocchio path is the independent reference: the law on Pinocchio's regressor
+        # too (the fused loop shares the compiled law with the compiled step); the
+        # controller's own mode is given back when the run ends
+        controller.step_mode = "pinocchio"
     controller.reset(q, None if cfg.v0 is None else v, 0.0)
-
-    t_log = np.arange(n) * dt
     logs: dict[str, FloatArray] = {
         name: np.empty((n, nv))
         for name in ("q", "v", "q_meas", "tau_applied")
     }
-    extra: dict[str, FloatArray] = {}
-    path = choose_path(cfg.path, plant_robot, controller)
-    run = _run_compiled if path == "compiled" else _run_pinocchio
-    wall = 0.0
-    errstate = np.errstate(over="ignore", invalid="ignore")  # divergence is a status, not noise
-    errstate.__enter__()
-    try:
-        status, message, k_done, wall = run(plant, controller, cfg, sensor, q, v, logs, extra,
-                                            progress)
-    except KeyboardInterrupt as err:
-        k_done = getattr(err, "k_done", 0)
-        status = "interrupted"
-        message = f"interrupted by the user at t = {k_done * dt:.4f} s"
-        log.warning(message)
-    finally:
-        errstate.__exit__(None, None, None)
+    return _Prepared(plant_robot, controller, cfg, meta, plant, sensor, q, v, logs, {}, path,
+                     mode)
+
+
+@contextmanager
+def _quiet_overflow():
+    """Divergence is a status, not noise: NumPy's overflow warnings are silenced."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        yield
+
+
+def _interrupted(err: BaseException, dt: float) -> tuple:
+    k_done = getattr(err, "k_done", 0)
+    message = f"interrupted by the user at t = {k_done * dt:.4f} s"
+    log.warning(message)
+    return "interrupted", message, k_done, 0.0
+
+
+def _finish(prep: _Prepared, status: str, message: str, k_done: int, wall: float, *,
+            progress: Callable[[int, int], None] | None = None) -> Result:
+    """The run's :class:`Result` from its buffers (shielded from a second interrupt)."""
+    plant_robot, controller, cfg = prep.plant_robot, prep.controller, prep.cfg
+    n, nv, dt = cfg.samples, plant_robot.nv, cfg.dt
+    logs, extra = prep.logs, prep.extra
+    path, meta = prep.path, prep.meta
+    if prep.step_mode is not None:
+        controller.step_mode = prep.step_mode
+    t_log = np.arange(n) * dt
     # a second Ctrl-C (or SIGTERM) must not lose the log: finish it first
     with deferred_interrupts("finishing the run's log"):
         if progress is not None and status != "interrupted":
@@ -351,8 +443,46 @@ def _run_pinocchio(plant, controller, cfg, sensor, q, v, logs, extra, progress):
 
 def _run_compiled(plant, controller, cfg, sensor, q, v, logs, extra, progress):
     """The fused loop, with :func:`_run_pinocchio`'s contract."""
+    from ofsmc.sim.fused import timed_chunks
+
+    plan, all_logs = _compiled_setup(plant, controller, cfg, sensor, q, v, logs, extra)
+    try:
+        code, k_done, wall = timed_chunks(plan, all_logs, cfg.samples, progress)
+    except KeyboardInterrupt as err:
+        k_done = getattr(err, "k_done", 0)
+        raise _Interrupted(k_done) from None
+    return _compiled_outcome(plan, controller, cfg, code, k_done, wall)
+
+
+def _run_compiled_many(preps: list, progress) -> list[tuple]:
+    """The fused loops of several prepared runs in one compiled call per chunk; their
+    outcomes (:func:`_run_pinocchio`'s tuples). The batch's wall time is shared among the runs
+    by their samples, and kept whole in each run's metadata (``batch``)."""
+    from ofsmc.sim.fused import timed_chunks_many
+
+    setups = [_compiled_setup(p.plant, p.controller, p.cfg, p.sensor, p.q, p.v, p.logs,
+                              p.extra) for p in preps]
+    ns = [p.cfg.samples for p in preps]
+    try:
+        codes, k_done, wall = timed_chunks_many([s[0] for s in setups], [s[1] for s in setups],
+                                                ns, progress)
+    except KeyboardInterrupt as err:
+        k_done = getattr(err, "k_done", [0] * len(preps))
+        return [_interrupted(_Interrupted(k), p.cfg.dt) for k, p in zip(k_done, preps,
+                                                                           strict=True)]
+    total = max(sum(ns), 1)
+    out = []
+    for p, (plan, _), code, k in zip(preps, setups, codes, k_done, strict=True):
+        p.meta = dict(p.meta or {}, batch={"runs": len(preps), "wall_time": wall})
+        out.append(_compiled_outcome(plan, p.controller, p.cfg, code, k,
+                                     wall * p.cfg.samples / total))
+    return out
+
+
+def _compiled_setup(plant, controller, cfg, sensor, q, v, logs, extra):
+    """The fused plan of a run and its log buffers (the controller's go into ``extra``)."""
     from ofsmc.control.computed_torque import ComputedTorqueController
-    from ofsmc.sim.fused import plan_fused, timed_chunks
+    from ofsmc.sim.fused import plan_fused
 
     n, nv = cfg.samples, plant.nv
     plan = plan_fused(plant, controller, cfg, sensor, q, v)
@@ -372,13 +502,14 @@ def _run_compiled(plant, controller, cfg, sensor, q, v, logs, extra, progress):
     extra["tau_cmd"], extra["tau"] = buffers["tau_cmd"], buffers["tau"]
     all_logs = dict(logs)
     all_logs.update(buffers)
-    status, message, k_done, wall = "ok", "", n, 0.0
-    try:
-        code, k_done, wall = timed_chunks(plan, all_logs, n, progress)
-    except KeyboardInterrupt as err:
-        k_done = getattr(err, "k_done", 0)
-        raise _Interrupted(k_done) from None
-    dt = cfg.dt
+    return plan, all_logs
+
+
+def _compiled_outcome(plan, controller, cfg, code: int, k_done: int, wall: float) -> tuple:
+    """``(status, message, k_done, wall)`` of a fused run from its kernel's code."""
+    from ofsmc.control.computed_torque import ComputedTorqueController
+
+    status, message, dt = "ok", "", cfg.dt
     if code == 1:
         status = "diverged"
         message = (f"state left the bounds (‖q‖ ≤ {cfg.max_position:g} rad, ‖q̇‖ ≤ "
@@ -390,8 +521,8 @@ def _run_compiled(plant, controller, cfg, sensor, q, v, logs, extra, progress):
         message = (f"the controller rejected the sample at t = {k_done * dt:.4f} s: the "
                    "measurement is beyond the plausible range or the torque or θ̂ is not finite")
         log.warning("%s: %s", controller.name, message)
-    if sliding:
-        controller.theta_hat = a["state"]["theta"].copy()
+    if not isinstance(controller, ComputedTorqueController):
+        controller.theta_hat = plan.arrays["state"]["theta"].copy()
     return status, message, k_done, wall
 
 
