@@ -6,6 +6,7 @@ atomically), so an interrupted sweep resumes where it stopped: cached rows are n
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import os
@@ -198,6 +199,7 @@ def _run_processes(rows, todo, workers, finish) -> None:
     import multiprocessing
 
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    _preload(rows[todo[0]])
     pool = multiprocessing.get_context("fork").Pool(workers, initializer=_worker_init)
     work = [(b, [rows[i] for i in b]) for b in batches(rows, todo, workers)]
     try:
@@ -210,6 +212,16 @@ def _run_processes(rows, todo, workers, finish) -> None:
         raise
     finally:
         pool.join()
+
+
+def _preload(row: BenchRow) -> None:
+    """Load the compiled loop (from numba's cache, ~1–2 s) and the first robot in this process
+    before the workers fork, so that they inherit them instead of each loading its own: a
+    two-sample run of the first row."""
+    import dataclasses
+
+    with contextlib.suppress(OfsmcError):  # a row that cannot run reports itself later
+        run_batch([dataclasses.replace(row, duration=2 * row.dt)])
 
 
 def _indexed_batch(item: tuple[list[int], list[BenchRow]]) -> tuple[list[int], list[dict]]:

@@ -24,6 +24,7 @@ import math
 import time
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from numba import njit
 
@@ -227,8 +228,13 @@ def timed_chunks_many(plans: list[FusedPlan], logs: list[dict], ns: list[int], p
     unfinished loop by up to ``every`` samples (:func:`_chunk_many`), so a batch of a sweep's
     rows pays the call's unpacking once per chunk, not once per row. Returns ``(codes, k_done,
     wall)`` as arrays per loop, or raises ``KeyboardInterrupt`` with ``.k_done`` (a list)."""
-    import numba
-
+    m = len(plans)
+    n_arr = np.asarray(ns, dtype=np.int64)
+    codes, k_done = np.zeros(m, dtype=np.int64), np.zeros(m, dtype=np.int64)
+    # chunks of ~1 % of the longest run but at least 1000 samples
+    every = max(1000, int(n_arr.max()) // 100) if m else 1000
+    total = int(n_arr.sum())
+    # one kernel for one loop and for many (a process loads one compiled loop, not two)
     groups: dict = {}  # one typed list per argument signature (a typed list holds one type)
     for i, (plan, lg) in enumerate(zip(plans, logs, strict=True)):
         args = fused_args(plan, lg)
@@ -236,12 +242,6 @@ def timed_chunks_many(plans: list[FusedPlan], logs: list[dict], ns: list[int], p
         groups.setdefault(key, ([], numba.typed.List()))
         groups[key][0].append(i)
         groups[key][1].append(args)
-    m = len(plans)
-    n_arr = np.asarray(ns, dtype=np.int64)
-    codes, k_done = np.zeros(m, dtype=np.int64), np.zeros(m, dtype=np.int64)
-    # chunks of ~1 % of the longest run but at least 1000 samples
-    every = max(1000, int(n_arr.max()) // 100) if m else 1000
-    total = int(n_arr.sum())
 
     def advance(limit: int) -> None:
         for idx, lst in groups.values():

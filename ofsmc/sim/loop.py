@@ -9,6 +9,7 @@ cases the log up to that sample is kept.
 
 from __future__ import annotations
 
+import functools
 import logging
 import time
 from collections.abc import Callable
@@ -162,6 +163,11 @@ class Plant:
 
 
 def _versions() -> dict[str, str]:
+    return dict(_installed_versions())
+
+
+@functools.cache
+def _installed_versions() -> tuple[tuple[str, str], ...]:
     import importlib.metadata as md
 
     out = {}
@@ -170,7 +176,7 @@ def _versions() -> dict[str, str]:
             out[pkg] = md.version(pkg)
         except md.PackageNotFoundError:
             out[pkg] = "unknown"
-    return out
+    return tuple(out.items())
 
 
 def simulate(plant_robot, controller: Controller, config: SimConfig | None = None, *,
