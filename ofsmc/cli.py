@@ -17,7 +17,7 @@ from ofsmc.errors import ConfigError, OfsmcError
 __all__ = ["get_argument_parser", "main"]
 
 
-def _add_model_options(p: argparse.ArgumentParser) -> None:
+def _add_model_options(p: argparse.ArgumentParser, *, bench: bool = False) -> None:
     """The load_robot options a user can set for run and bench."""
     p.add_argument("--lock", metavar="J1,J2=POS",
                    help="joints to lock, comma-separated: NAME (SRDF posture or 0) or NAME=POS "
@@ -29,6 +29,11 @@ def _add_model_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--repair-inertia", action="store_true",
                    help="move non-physical body inertias to the nearest physical ones (each "
                    "change is reported) instead of refusing the URDF")
+    p.add_argument("--plant" if not bench else "--plants", metavar="ENGINE" if not bench
+                   else "E1,E2", help="the engine integrating the plant: pinocchio (default) "
+                   "or mujoco (pip install 'ofsmc[mujoco]'; effects with --set "
+                   "plant.damping=urdf|VALUE, plant.armature=, plant.frictionloss=)" if not bench
+                   else "plant engines, comma-separated: pinocchio, mujoco (a row per plant)")
     p.add_argument("--path", choices=("auto", "pinocchio", "compiled"),
                    help="simulation path: the fused compiled loop where supported (auto, the "
                    "default), Pinocchio's calls every step, or compiled (an error if "
@@ -128,7 +133,7 @@ def get_argument_parser() -> argparse.ArgumentParser:
                    help="row cache folder (default .ofsmc-cache/bench); 'none' disables")
     p.add_argument("--csv", help="also write the table as CSV")
     p.add_argument("--json", action="store_true", help="print a JSON list of rows on stdout")
-    _add_model_options(p)
+    _add_model_options(p, bench=True)
     p.set_defaults(func=cmd_bench)
     return parser
 
@@ -228,6 +233,11 @@ def _scenario_from_args(args: argparse.Namespace):
     if args.delay is not None:
         noise = replace(noise, delay=args.delay)
     scn = replace(scn, sim=replace(sim, noise=noise))
+    if args.plant is not None:
+        from ofsmc.sim import PlantConfig
+
+        scn = replace(scn, plant=replace(scn.plant, engine=args.plant.strip().lower())
+                      if isinstance(scn.plant, PlantConfig) else PlantConfig(args.plant))
     model = {"lock": _lock_option(args.lock), "friction": args.friction or None,
              "armature": args.armature or None, "repair_inertia": args.repair_inertia or None}
     model = {k: v for k, v in model.items() if v is not None}
@@ -307,6 +317,7 @@ def cmd_run(args: argparse.Namespace) -> int:
                         "message": result.message,
                         "real_time_factor": result.meta.get("real_time_factor"),
                         "path": result.meta.get("path"),
+                        "plant": result.meta.get("plant"),
                         "design_warnings": result.meta.get("design", {}).get("warnings", [])})
         print(json.dumps(json_safe(payload)))
     else:
@@ -425,7 +436,9 @@ def cmd_bench(args: argparse.Namespace) -> int:
                      payload=_floats("payload", args.payload, _nonneg), duration=args.duration,
                      lock=_lock_option(args.lock), friction=args.friction,
                      armature=args.armature, repair_inertia=args.repair_inertia,
-                     path=args.path or "auto")
+                     path=args.path or "auto",
+                     plants=tuple(x.strip().lower() for x in (args.plants or "pinocchio")
+                                  .split(",") if x.strip()))
     if args.scheduler:
         from ofsmc.bench.executors import check_address
 
@@ -500,9 +513,16 @@ def _print_metrics(scn, result, m: dict) -> None:
     print("  " + " " * 22 + "".join(f"{str(n)[:width]:>{width + 1}}" for n in names))
     for label, key, fmt in rows:
         print(f"  {label:22s}" + "".join(f"{fmt.format(x):>{width + 1}}" for x in m[key]))
-    path = {"compiled": "fused compiled loop", "pinocchio": "Pinocchio path"}.get(
-        meta.get("path"), "?")
-    print(f"  real-time factor {meta.get('real_time_factor', float('nan')):.1f}× ({path})")
+    path = {"compiled": "fused compiled loop", "pinocchio": "Pinocchio path",
+            "step": "the controller's compiled step each sample"}.get(meta.get("path"), "?")
+    plant = meta.get("plant") or {}
+    engine = plant.get("engine", "pinocchio")
+    if engine == "mujoco":
+        fx = {k: v for k, v in (plant.get("effects") or {}).items() if any(v)}
+        engine = f"MuJoCo {plant.get('version')} RK4" + (
+            " with " + ", ".join(f"{k} {max(v):g}" for k, v in fx.items()) if fx else "")
+    print(f"  real-time factor {meta.get('real_time_factor', float('nan')):.1f}× ({path}; "
+          f"plant: {engine})")
 
 
 def _finite_list(arr: np.ndarray) -> list[float | None]:

@@ -81,13 +81,17 @@ class BenchRow:
     armature: bool = False
     repair_inertia: bool = False
     path: str = "auto"
+    plant: str = "pinocchio"
 
     def __post_init__(self) -> None:
         from ofsmc.sim.loop import PATHS
+        from ofsmc.sim.mujoco_plant import ENGINES
 
         parse_controller(self.controller)
         if self.path not in PATHS:
             raise ConfigError(f"path={self.path!r} must be one of {', '.join(PATHS)}")
+        if self.plant not in ENGINES:
+            raise ConfigError(f"plant={self.plant!r} must be one of {', '.join(ENGINES)}")
         if self.lock is not None:
             object.__setattr__(self, "lock", tuple(self.lock))
         checks = ((self.duration > 0, "duration", "> 0"), (self.dt > 0, "dt", "> 0"),
@@ -106,7 +110,7 @@ class BenchRow:
         import importlib.metadata as md
 
         versions = {}
-        for pkg in ("ofsmc", "pin", "numpy"):
+        for pkg in ("ofsmc", "pin", "numpy") + (("mujoco",) if self.plant == "mujoco" else ()):
             try:
                 versions[pkg] = md.version(pkg)
             except md.PackageNotFoundError:
@@ -174,10 +178,15 @@ def make_rows(robots, controllers, *, seeds: int = 1, noise=(0.0,), mismatch=(1.
               payload=(0.0,), duration: float = 8.0, dt: float = 1e-3,
               lock: tuple[str, ...] | None = None, friction: bool = False,
               armature: bool = False, repair_inertia: bool = False,
-              path: str = "auto") -> list[BenchRow]:
-    """The full product, robot-major, after checking every robot name."""
+              path: str = "auto", plants=("pinocchio",)) -> list[BenchRow]:
+    """The full product, robot-major, after checking every robot name (and that MuJoCo is
+    installed when a row needs it)."""
     from ofsmc.robot.sources import known_robots
 
+    if "mujoco" in plants:
+        from ofsmc.sim.mujoco_plant import _import_mujoco
+
+        _import_mujoco()  # the install hint now, not after the first rows ran
     if seeds < 1:
         raise ConfigError(f"seeds={seeds} must be ≥ 1")
     for robot in robots:
@@ -185,9 +194,9 @@ def make_rows(robots, controllers, *, seeds: int = 1, noise=(0.0,), mismatch=(1.
             raise ConfigError(f"unknown robot {robot!r}; expected one of "
                               f"{', '.join(known_robots())} or a URDF path")
     return [BenchRow(r, c, s, float(n), float(m), float(p), duration, dt, lock, friction,
-                     armature, repair_inertia, path)
-            for r in robots for c in controllers for n in noise for m in mismatch
-            for p in payload for s in range(seeds)]
+                     armature, repair_inertia, path, e)
+            for r in robots for e in plants for c in controllers for n in noise
+            for m in mismatch for p in payload for s in range(seeds)]
 
 
 def _scenario(row: BenchRow, *, limits: bool = True):
@@ -215,7 +224,10 @@ def _scenario(row: BenchRow, *, limits: bool = True):
         noise = NoiseConfig(sigma_q=row.noise * 1e-3)
     sim = dataclasses.replace(scn.sim, duration=row.duration, dt=row.dt, seed=row.seed,
                               noise=noise, path=row.path)
+    from ofsmc.sim import PlantConfig
+
     return dataclasses.replace(scn, controller=spec, sim=sim, payload=row.payload,
+                               plant=PlantConfig(engine=row.plant),
                                name=f"{row.label}-{row.controller}")
 
 
@@ -232,7 +244,7 @@ def run_batch(rows: list[BenchRow]) -> list[dict[str, Any]]:
         scn = _scenario(row)
         plant, controller, sim = build(scn)
         runs.append((plant, controller, sim, {"scenario": scn.to_dict(),
-                                              "scenario_name": scn.name}))
+                                              "scenario_name": scn.name}, scn.plant))
     results = simulate_many(runs)
     return [_table_row(row, result, result.meta["wall_time"])
             for row, result in zip(rows, results, strict=True)]
@@ -272,7 +284,8 @@ def _table_row(row: BenchRow, result, wall: float) -> dict[str, Any]:
 
 
 TABLE_COLUMNS = (
-    ("robot", "robot", "{}"), ("controller", "controller", "{}"), ("seed", "seed", "{}"),
+    ("robot", "robot", "{}"), ("plant", "plant", "{}"), ("controller", "controller", "{}"),
+    ("seed", "seed", "{}"),
     ("noise", "noise", "{:g}"), ("θ̂/θ", "mismatch", "{:g}"), ("payload", "payload", "{:g}"),
     ("rms e [rad]", "rms_error", "{:.2e}"), ("max e [rad]", "max_error", "{:.2e}"),
     ("rms τ [N·m]", "rms_torque", "{:.3g}"), ("chatter [N·m/s]", "chattering", "{:.3g}"),
@@ -296,7 +309,7 @@ def format_table(rows: list[dict[str, Any]]) -> str:
     widths = [max(len(c[i]) for c in cells) for i in range(len(TABLE_COLUMNS))]
     out = []
     for k, c in enumerate(cells):
-        out.append("  ".join(x.rjust(w) if k and i > 1 else x.ljust(w)
+        out.append("  ".join(x.rjust(w) if k and i > 2 else x.ljust(w)
                              for i, (x, w) in enumerate(zip(c, widths, strict=True))))
         if k == 0:
             out.append("  ".join("-" * w for w in widths))

@@ -3,12 +3,12 @@ r"""The real-time step of the sliding-mode family as one compiled call.
 :meth:`SlidingModeController.step <ofsmc.control.SlidingModeController.step>` runs here when the
 robot's tree compiles and the velocity source is one the fused loop knows (measured, backward
 difference, the linear observer (9), Levant). One call checks the sample (time order, finite and
-plausible q and q̇), evaluates the reference (compiled for :class:`~ofsmc.reference.Sinusoid` and
-:class:`~ofsmc.reference.FilteredSquareWave`, else the caller's), runs the velocity source and the
-law — the same compiled functions as the fused loop (:func:`~ofsmc.observers.kernels.velocity_source`,
-:func:`~ofsmc.control.law.sliding_law`) — saturates, and commits the new state only if it is
-finite: the sample is a transaction on a scratch copy, so a refused sample leaves θ̂ and the
-observer exactly as they were.
+plausible q and q̇), evaluates the reference (compiled for
+:class:`~ofsmc.reference.Sinusoid` and :class:`~ofsmc.reference.FilteredSquareWave`, else the
+caller's), runs the velocity source and the law — the same compiled functions as the fused loop
+(:func:`~ofsmc.observers.kernels.velocity_source`, :func:`~ofsmc.control.law.sliding_law`) —
+saturates, and commits the new state only if it is finite: the sample is a transaction on a
+scratch copy, so a refused sample leaves θ̂ and the observer exactly as they were.
 
 Why one call: a numba call unpacks each argument (≈ 70 ns per array), and the law takes ~50;
 so every constant lives in one float and one int buffer (``F``, ``I``: the arrays laid end to end

@@ -21,7 +21,7 @@ import numpy as np
 from ofsmc.control import ControllerSpec, make_controller
 from ofsmc.errors import ConfigError
 from ofsmc.reference import FilteredSquareWave, MinimumJerk, Reference, Sinusoid
-from ofsmc.sim import Result, SimConfig, simulate
+from ofsmc.sim import PlantConfig, Result, SimConfig, simulate
 
 __all__ = ["ReferenceSpec", "Scenario", "build", "override", "run_scenario", "scenario_robot"]
 
@@ -84,6 +84,8 @@ class Scenario:
             applies its joint friction, see :class:`~ofsmc.sim.Plant`).
         repair_inertia: load bodies with non-physical inertia by moving each to the nearest
             physical one (reported), instead of refusing the URDF.
+        plant: the engine integrating the plant and the effects it adds
+            (:class:`~ofsmc.sim.PlantConfig`: ``plant.engine=mujoco``, ``plant.damping=urdf``).
     """
 
     name: str = "custom"
@@ -101,6 +103,7 @@ class Scenario:
     friction: bool = False
     armature: bool = False
     repair_inertia: bool = False
+    plant: PlantConfig = field(default_factory=PlantConfig)
 
     def __post_init__(self) -> None:
         from ofsmc.robot.params import PARAMETERIZATIONS
@@ -352,4 +355,4 @@ def run_scenario(scn: Scenario, *, progress: Callable[[int, int], None] | None =
             report = design_check(plant, gains, controller.reference, sim.dt, obs,
                                   duration=min(sim.duration, 20.0), samples=200, warn=False)
         meta["design"] = report.as_dict()
-    return simulate(plant, controller, sim, meta=meta, progress=progress)
+    return simulate(plant, controller, sim, meta=meta, progress=progress, plant=scn.plant)

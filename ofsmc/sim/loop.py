@@ -26,6 +26,7 @@ from ofsmc.control.base import Controller
 from ofsmc.errors import ConfigError, MeasurementError, ShapeError
 from ofsmc.robot.params import COULOMB_VELOCITY
 from ofsmc.sim.kernels import combine, minus_friction, stage
+from ofsmc.sim.mujoco_plant import as_plant_config
 from ofsmc.sim.result import Result
 from ofsmc.sim.sensors import NoiseConfig, Sensor
 
@@ -155,6 +156,25 @@ class Plant:
         combine(q, v, v2, v3, v4, a1, a2, a3, a4, h, qn, vn)
         return qn, vn
 
+    engine = "pinocchio"
+
+    def advance(self, q: FloatArray, v: FloatArray, tau: FloatArray, dt: float,
+                substeps: int) -> tuple[FloatArray, FloatArray]:
+        """The state after one sample of ``dt`` with ``tau`` held (``substeps`` RK4 steps)."""
+        h = dt / substeps
+        for _ in range(substeps):
+            q, v = self.rk4(q, v, tau, h)
+        return q, v
+
+    def describe(self) -> dict[str, Any]:
+        """What the result files record of this plant."""
+        import pinocchio
+
+        return {"engine": "pinocchio", "version": pinocchio.__version__, "integrator": "RK4",
+                "friction": self._friction,
+                "effects": {"damping": self._damping.tolist() if self._friction else None,
+                            "coulomb": self._coulomb.tolist() if self._friction else None}}
+
     def energy(self, q: FloatArray, v: FloatArray) -> float:
         """Kinetic plus potential energy [J]."""
         qp = self.robot.configuration(q)
@@ -181,7 +201,7 @@ def _installed_versions() -> tuple[tuple[str, str], ...]:
 
 def simulate(plant_robot, controller: Controller, config: SimConfig | None = None, *,
              meta: dict | None = None,
-             progress: Callable[[int, int], None] | None = None) -> Result:
+             progress: Callable[[int, int], None] | None = None, plant=None) -> Result:
     """Run the closed loop and return its :class:`Result` (status ``ok``, ``diverged`` or
     ``interrupted``; the log up to the last sample is kept in every case).
 
@@ -191,22 +211,13 @@ def simulate(plant_robot, controller: Controller, config: SimConfig | None = Non
         config: :class:`SimConfig`.
         meta: extra metadata stored in the result.
         progress: called as ``progress(k, n)`` about every 1 % of the run.
+        plant: the engine that integrates ``plant_robot``: ``"pinocchio"`` (default),
+            ``"mujoco"`` or a :class:`~ofsmc.sim.PlantConfig` (MuJoCo with damping,
+            armature, friction loss); recorded in the result's ``meta["plant"]``.
     """
     cfg = config or SimConfig()
-    nv = plant_robot.nv
-    if controller.robot.nv != nv:
-        raise ShapeError(f"controller has {controller.robot.nv} joints, plant has {nv}")
-    n = cfg.samples
-    need = log_bytes(n, nv, controller.robot.parameterization.size)
-    if need > cfg.max_log_bytes:
-        raise ConfigError(
-            f"duration={cfg.duration:g} s at dt={cfg.dt:g} s is {n:,} samples; their log would "
-            f"take about {need / 1e9:.3g} GB of memory, above max_log_bytes="
-            f"{cfg.max_log_bytes / 1e9:.3g} GB: shorten the run, raise the control period, or "
-            "raise sim.max_log_bytes"
-        )
-    prep = _prepare(plant_robot, controller, cfg, meta)
-    run = _run_compiled if prep.path == "compiled" else _run_pinocchio
+    prep = _prepare(plant_robot, controller, cfg, meta, plant)
+    run = _run_compiled if prep.path == "compiled" else _run_stepwise
     with _quiet_overflow():
         try:
             outcome = run(prep.plant, controller, cfg, prep.sensor, prep.q, prep.v, prep.logs,
@@ -218,13 +229,14 @@ def simulate(plant_robot, controller: Controller, config: SimConfig | None = Non
 
 def simulate_many(runs: list[tuple], *, progress: Callable[[int, int], None] | None = None
                   ) -> list[Result]:
-    """Run several closed loops ``(plant_robot, controller, config, meta)``; those on the
+    """Run several closed loops ``(plant_robot, controller, config, meta[, plant])``; those on the
     compiled path go through **one** compiled call per chunk (their loops side by side in
     :func:`ofsmc.sim.fused.run_fused_many`), the others one after the other. The results are
     those :func:`simulate` gives each run alone (the same arithmetic, sample by sample).
     ``progress(k, n)`` follows the compiled batch. An interrupt marks every unfinished run
     ``interrupted`` (logs kept)."""
-    preps = [_prepare(plant, ctl, cfg or SimConfig(), meta) for plant, ctl, cfg, meta in runs]
+    preps = [_prepare(run[0], run[1], run[2] or SimConfig(), run[3],
+                      run[4] if len(run) > 4 else None) for run in runs]
     outcomes: list = [None] * len(preps)
     fused = [i for i, p in enumerate(preps) if p.path == "compiled"]
     with _quiet_overflow():
@@ -240,7 +252,7 @@ def simulate_many(runs: list[tuple], *, progress: Callable[[int, int], None] | N
                                0.0)
                 continue
             try:
-                outcomes[i] = _run_pinocchio(p.plant, p.controller, p.cfg, p.sensor, p.q, p.v,
+                outcomes[i] = _run_stepwise(p.plant, p.controller, p.cfg, p.sensor, p.q, p.v,
                                              p.logs, p.extra, None)
             except KeyboardInterrupt as err:
                 outcomes[i] = _interrupted(err, p.cfg.dt)
@@ -255,7 +267,7 @@ class _Prepared:
     controller: Controller
     cfg: SimConfig
     meta: dict | None
-    plant: Plant
+    plant: Any  # Plant or MujocoPlant
     sensor: Sensor
     q: FloatArray
     v: FloatArray
@@ -265,8 +277,8 @@ class _Prepared:
     step_mode: str | None  # the controller's own, restored at the end
 
 
-def _prepare(plant_robot, controller: Controller, cfg: SimConfig, meta: dict | None
-             ) -> _Prepared:
+def _prepare(plant_robot, controller: Controller, cfg: SimConfig, meta: dict | None,
+             plant_config=None) -> _Prepared:
     nv = plant_robot.nv
     if controller.robot.nv != nv:
         raise ShapeError(f"controller has {controller.robot.nv} joints, plant has {nv}")
@@ -279,12 +291,18 @@ def _prepare(plant_robot, controller: Controller, cfg: SimConfig, meta: dict | N
             f"{cfg.max_log_bytes / 1e9:.3g} GB: shorten the run, raise the control period, or "
             "raise sim.max_log_bytes"
         )
-    plant = Plant(plant_robot)
+    plant_cfg = as_plant_config(plant_config)
+    if plant_cfg.engine == "mujoco":
+        from ofsmc.sim.mujoco_plant import MujocoPlant
+
+        plant = MujocoPlant(plant_robot, plant_cfg, cfg.dt, cfg.substeps)
+    else:
+        plant = Plant(plant_robot)
     qd0, _, _ = controller.reference(0.0)
     q = qd0.copy() if cfg.q0 is None else as_vector("q0", cfg.q0, nv).copy()
     v = np.zeros(nv) if cfg.v0 is None else as_vector("v0", cfg.v0, nv).copy()
     sensor = Sensor(cfg.noise, nv, n, cfg.seed)
-    path = choose_path(cfg.path, plant_robot, controller)
+    path = choose_path(cfg.path, plant_robot, controller, plant_cfg.engine)
     mode = getattr(controller, "step_mode", None)
     if path == "pinocchio" and mode is not None:
         # the Pinocchio path is the independent reference: the law on Pinocchio's regressor
@@ -356,6 +374,7 @@ def _finish(prep: _Prepared, status: str, message: str, k_done: int, wall: float
             "wall_time": wall,
             "real_time_factor": (max(k_done - 1, 0) * dt) / wall if wall > 0 else float("inf"),
             "path": path,
+            "plant": prep.plant.describe(),
             "versions": _versions(),
         }
         info.update(meta or {})
@@ -368,14 +387,22 @@ def _finish(prep: _Prepared, status: str, message: str, k_done: int, wall: float
 PATHS = ("auto", "pinocchio", "compiled")
 
 
-def choose_path(path: str, plant_robot, controller) -> str:
-    """``"compiled"`` or ``"pinocchio"`` for a run (see :attr:`SimConfig.path`).
+def choose_path(path: str, plant_robot, controller, engine: str = "pinocchio") -> str:
+    """``"compiled"``, ``"pinocchio"`` or ``"step"`` for a run (see :attr:`SimConfig.path`):
+    ``"step"`` is the loop of ``pinocchio`` with the controller's own (compiled) step, for a
+    plant the fused loop does not integrate (MuJoCo).
 
     Raises:
-        ConfigError: ``path="compiled"`` for a controller or robot the fused loop cannot run.
+        ConfigError: ``path="compiled"`` for a controller, robot or plant the fused loop
+            cannot run.
     """
     if path == "pinocchio":
         return path
+    if engine != "pinocchio":
+        if path == "compiled":
+            raise ConfigError(f"path='compiled' cannot run this: the fused loop integrates the "
+                              f"Pinocchio model, not a {engine} plant (use path='auto')")
+        return "step"
     from ofsmc.dynamics import TreeUnsupported
     from ofsmc.sim.fused import fused_support
 
@@ -394,15 +421,17 @@ def choose_path(path: str, plant_robot, controller) -> str:
     return "pinocchio"
 
 
-def _run_pinocchio(plant, controller, cfg, sensor, q, v, logs, extra, progress):
-    """The loop on the controller's ``step`` and Pinocchio's ``aba`` (RK4) every sample; fills
+def _run_stepwise(plant, controller, cfg, sensor, q, v, logs, extra, progress):
+    """The loop on the controller's ``step`` and the plant's ``advance`` (Pinocchio's ``aba`` in
+    RK4, or MuJoCo) every sample; fills
     ``logs`` and ``extra`` (the controller's signals). Returns ``(status, message, k_done,
     wall)`` — the wall time from the second sample (the first may compile or load kernels) —
     or raises ``KeyboardInterrupt`` with ``k_done`` set."""
-    n, dt, h = cfg.samples, cfg.dt, cfg.dt / cfg.substeps
+    n, dt = cfg.samples, cfg.dt
     status, message, k_done = "ok", "", n
     needs_v = controller.needs_velocity
-    step, measure, actuate, rk4 = controller.step, sensor.measure, sensor.actuate, plant.rk4
+    step, measure, actuate, advance = (controller.step, sensor.measure, sensor.actuate,
+                                       plant.advance)
     substeps = cfg.substeps
     qmax, vmax = cfg.max_position, cfg.max_velocity
     every = max(1, n // 100)
@@ -427,8 +456,7 @@ def _run_pinocchio(plant, controller, cfg, sensor, q, v, logs, extra, progress):
                 wall0 = time.perf_counter()
             for name, arr in extra.items():
                 arr[k] = signals[name]
-            for _ in range(substeps):
-                q, v = rk4(q, v, tau_applied, h)
+            q, v = advance(q, v, tau_applied, dt, substeps)
             if not (q @ q <= qmax2 and v @ v <= vmax2):  # also catches NaN
                 status = "diverged"
                 k_done = k + 1
@@ -448,7 +476,7 @@ def _run_pinocchio(plant, controller, cfg, sensor, q, v, logs, extra, progress):
 
 
 def _run_compiled(plant, controller, cfg, sensor, q, v, logs, extra, progress):
-    """The fused loop, with :func:`_run_pinocchio`'s contract."""
+    """The fused loop, with :func:`_run_stepwise`'s contract."""
     from ofsmc.sim.fused import timed_chunks
 
     plan, all_logs = _compiled_setup(plant, controller, cfg, sensor, q, v, logs, extra)
@@ -462,7 +490,7 @@ def _run_compiled(plant, controller, cfg, sensor, q, v, logs, extra, progress):
 
 def _run_compiled_many(preps: list, progress) -> list[tuple]:
     """The fused loops of several prepared runs in one compiled call per chunk; their
-    outcomes (:func:`_run_pinocchio`'s tuples). The batch's wall time is shared among the runs
+    outcomes (:func:`_run_stepwise`'s tuples). The batch's wall time is shared among the runs
     by their samples, and kept whole in each run's metadata (``batch``)."""
     from ofsmc.sim.fused import timed_chunks_many
 
