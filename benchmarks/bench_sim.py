@@ -6,7 +6,9 @@ is the median of 5 runs, the three loops interleaved so that machine load hits t
 MuJoCo loop is ``mj_step`` at 1 ms with joint torques in ``qfrc_applied`` and PD gains scaled to
 the effective inertia, with MuJoCo's default Euler integrator and, like for like with ofsmc's
 plant, with its RK4, on the same URDF (visual and collision elements stripped, since MuJoCo
-cannot read every mesh format; Panda's fingers stay free there).
+cannot read every mesh format; the model ofsmc's MuJoCo plant builds, with the same locked
+fingers). Beside them: ofsmc's AOFBSMC (its compiled step each sample) on the MuJoCo plant
+(issue 13), against the fused loop on the Pinocchio plant.
 Target (issue 12): the fused loop ≥ 1.0× the MuJoCo loop on panda.
 Run: ``python benchmarks/bench_sim.py [--json]``.
 """
@@ -14,10 +16,8 @@ Run: ``python benchmarks/bench_sim.py [--json]``.
 from __future__ import annotations
 
 import os
-import re
 import statistics
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -32,11 +32,16 @@ DURATION = 5.0
 TARGET = 1.0  # × the MuJoCo PD loop
 
 
-def ofsmc_rtf(robot: str, params: str, path: str, repeat: int = 1) -> list[float]:
+def ofsmc_rtf(robot: str, params: str, path: str, repeat: int = 1,
+              plant: str = "pinocchio") -> list[float]:
     import dataclasses
 
+    from ofsmc.sim import PlantConfig
+
     scn = default_scenario(robot, "aofbsmc", params=params)
-    scn = dataclasses.replace(scn, sim=dataclasses.replace(scn.sim, duration=DURATION, path=path))
+    run_path = "auto" if path == "step" else path  # "step": what auto picks for MuJoCo
+    scn = dataclasses.replace(scn, plant=PlantConfig(engine=plant),
+                              sim=dataclasses.replace(scn.sim, duration=DURATION, path=run_path))
     out = []
     for _ in range(repeat):
         res = run_scenario(scn, design=False)
@@ -46,21 +51,16 @@ def ofsmc_rtf(robot: str, params: str, path: str, repeat: int = 1) -> list[float
 
 
 def mujoco_rtf(robot: str, repeat: int = 1, integrator: str = "Euler") -> list[float] | None:
+    """A plain MuJoCo PD loop in Python on the model ofsmc's MuJoCo plant builds from the URDF
+    (the same locked joints, contacts off)."""
     try:
         import mujoco
     except ImportError:
         return None
     from ofsmc.robot import load_robot
+    from ofsmc.sim import MujocoPlant, PlantConfig
 
-    r = load_robot(robot)
-    text = Path(r.source.urdf).read_text()
-    text = re.sub(r"<visual>.*?</visual>|<collision>.*?</collision>", "", text, flags=re.S)
-    # MuJoCo rejects point masses: give zero principal moments a negligible value
-    text = re.sub(r'(ixx|iyy|izz)="0(\.0*)?"', r'\1="1e-6"', text)
-    with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / "robot.urdf"
-        path.write_text(text)
-        model = mujoco.MjModel.from_xml_path(str(path))
+    model = MujocoPlant(load_robot(robot), PlantConfig(engine="mujoco"), 1e-3).model
     model.opt.timestep = 1e-3
     model.opt.integrator = getattr(mujoco.mjtIntegrator, f"mjINT_{integrator.upper()}")
     data = mujoco.MjData(model)
@@ -97,7 +97,7 @@ def main(argv: list[str] | None = None) -> int:
     rows = []
     for robot, params in CASES:
         ofsmc_rtf(robot, params, "compiled")  # compile / load the kernels and the tree
-        fused, pin_path, mj, mj4 = [], [], [], []
+        fused, pin_path, mj, mj4, on_mj = [], [], [], [], []
         for _ in range(REPEAT):  # interleaved
             fused += ofsmc_rtf(robot, params, "compiled")
             pin_path += ofsmc_rtf(robot, params, "pinocchio")
@@ -105,10 +105,12 @@ def main(argv: list[str] | None = None) -> int:
             if m is not None:
                 mj += m
                 mj4 += mujoco_rtf(robot, integrator="RK4") or []
+                on_mj += ofsmc_rtf(robot, params, "step", plant="mujoco")
         row = {"robot": robot, "params": params, "fused": statistics.median(fused),
                "pinocchio": statistics.median(pin_path),
                "mujoco": statistics.median(mj) if mj else None,
-               "mujoco_rk4": statistics.median(mj4) if mj4 else None}
+               "mujoco_rk4": statistics.median(mj4) if mj4 else None,
+               "on_mujoco": statistics.median(on_mj) if on_mj else None}
         rows.append(row)
     if "--json" in argv:
         print(json.dumps(rows))
@@ -117,13 +119,15 @@ def main(argv: list[str] | None = None) -> int:
           "runs, real-time factors")
     print(f"{'robot':16s} {'params':7s} {'fused':>8s} {'Pinocchio':>10s} {'MuJoCo PD':>10s} "
           f"{'fused/MuJoCo':>13s} {'MuJoCo RK4':>11s} {'fused/RK4':>10s} "
-          f"{'fused/Pinocchio':>16s}")
+          f"{'fused/Pinocchio':>16s} {'on MuJoCo plant':>16s} {'MuJoCo/Pinocchio plant':>23s}")
     for r in rows:
         mj, mj4 = r["mujoco"], r["mujoco_rk4"]
         print(f"{r['robot']:16s} {r['params']:7s} {r['fused']:7.1f}× {r['pinocchio']:9.1f}× "
               + (f"{mj:9.1f}× {r['fused'] / mj:12.2f}× {mj4:10.1f}× {r['fused'] / mj4:9.2f}×"
                  if mj else f"{'—':>10s} {'—':>13s} {'—':>11s} {'—':>10s}")
-              + f" {r['fused'] / r['pinocchio']:15.2f}×")
+              + f" {r['fused'] / r['pinocchio']:15.2f}×"
+              + (f" {r['on_mujoco']:15.1f}× {r['on_mujoco'] / r['fused']:22.2f}×"
+                 if r["on_mujoco"] else ""))
     panda = [r for r in rows if r["robot"] == "panda" and r["mujoco"]]
     for r in panda:
         verdict = "meets" if r["fused"] >= TARGET * r["mujoco"] else "misses"
