@@ -82,6 +82,13 @@ def get_argument_parser() -> argparse.ArgumentParser:
     p.add_argument("--counts-per-rev", type=int, help="encoder quantization")
     p.add_argument("--delay", type=int, help="measurement delay [samples]")
     p.add_argument("--seed", type=int, help="noise seed")
+    p.add_argument("--adaptation", choices=("gradient", "log-det"),
+                   help="adaptation law of asmc/aofbsmc: gradient with the box projection (17), "
+                   "or log-det (every body stays physically consistent; params full, payload, "
+                   "masses)")
+    p.add_argument("--reference", choices=("square", "sine", "minjerk", "exciting"),
+                   help="reference kind (exciting: a sum of sines per joint, persistently "
+                   "exciting)")
     p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                    help="override any scenario field by dotted path, e.g. "
                    "controller.observer.epsilon=0.05 (repeatable)")
@@ -208,6 +215,16 @@ def _scenario_from_args(args: argparse.Namespace):
     else:
         scn = default_scenario(args.robot or "two_link_planar", args.controller or "aofbsmc",
                                velocity=args.velocity or "true", params=args.params)
+    if args.adaptation:
+        from ofsmc.control import AdaptationConfig
+
+        if not scn.controller.entry.adaptive:
+            raise ConfigError(f"--adaptation {args.adaptation}: {scn.controller.name} does not "
+                              "adapt; use asmc or aofbsmc")
+        scn = replace(scn, controller=replace(scn.controller, adaptation=replace(
+            scn.controller.adaptation or AdaptationConfig(), law=args.adaptation)))
+    if args.reference:
+        scn = replace(scn, reference=replace(scn.reference, kind=args.reference))
     sim = scn.sim
     for name in ("duration", "dt", "substeps", "seed", "path"):
         if getattr(args, name) is not None:

@@ -23,6 +23,7 @@ __all__ = [
     "Reference",
     "SampledTrajectory",
     "Sinusoid",
+    "SumOfSines",
 ]
 
 
@@ -221,6 +222,56 @@ def _sinusoid(t, w, phase, offset, amp, aw, neg_aww, q, qd, qdd):
         q[i] = offset[i] + amp[i] * s
         qd[i] = aw[i] * math.cos(arg)
         qdd[i] = neg_aww[i] * s
+
+
+#: the harmonics of :class:`SumOfSines`: multiples of the base frequency (incommensurate, so
+#: no two joints' or harmonics' frequencies coincide)
+EXCITING_MULTIPLES = (1.0, 1.618034, 2.414214, 3.302776)
+
+
+@dataclass(frozen=True)
+class SumOfSines(Reference):
+    r"""A persistently exciting reference: per joint i, a sum of sines
+
+    .. math:: q_{d,i}(t) = c_i + \frac{A_i}{K} \sum_{k=1}^{K} \sin(\omega_{ik} t + \varphi_{ik}),
+              \qquad \omega_{ik} = 2\pi f_0\, m_k (1 + 0.13\, i),
+
+    with the multiples ``m_k`` of :data:`EXCITING_MULTIPLES` and phases ``φ_ik = 2π(0.37 i +
+    0.21 k)``: every joint moves at K distinct, incommensurate frequencies, different from the
+    other joints', so the regressor along the run excites every identifiable parameter
+    (adaptation converges to the truth). ``|q_d − c| ≤ A`` at all times: with the per-robot
+    amplitude (≤ 20 % of each joint's range around its middle) the reference stays inside the
+    joint limits.
+    """
+
+    nv: int
+    amplitude: float | FloatArray = 0.3
+    offset: float | FloatArray = 0.0
+    frequency: float = 0.1
+
+    def __post_init__(self) -> None:
+        require_positive("frequency", self.frequency)
+        object.__setattr__(self, "amplitude", broadcast_vector("amplitude", self.amplitude,
+                                                               self.nv))
+        object.__setattr__(self, "offset", broadcast_vector("offset", self.offset, self.nv))
+        i = np.arange(self.nv)[:, None]
+        k = np.arange(len(EXCITING_MULTIPLES))[None, :]
+        w = 2 * np.pi * self.frequency * np.asarray(EXCITING_MULTIPLES)[None, :] * (1 + 0.13 * i)
+        object.__setattr__(self, "_w", w)
+        object.__setattr__(self, "_phase", 2 * np.pi * (0.37 * i + 0.21 * k))
+        object.__setattr__(self, "_a", self.amplitude[:, None] / w.shape[1])
+
+    def __call__(self, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+        Q, QD, QDD = self.sample(np.array([float(t)]))
+        return Q[0], QD[0], QDD[0]
+
+    def sample(self, times: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+        t = np.asarray(times, dtype=float)[:, None, None]
+        arg = self._w[None] * t + self._phase[None]
+        s, c = np.sin(arg), np.cos(arg)
+        a, w = self._a[None], self._w[None]
+        return (self.offset + np.sum(a * s, axis=2), np.sum(a * w * c, axis=2),
+                -np.sum(a * w * w * s, axis=2))
 
 
 @dataclass(frozen=True)

@@ -220,8 +220,9 @@ def _preload(row: BenchRow) -> None:
     two-sample run of the first row."""
     import dataclasses
 
+    short = dataclasses.replace(row, duration=2 * row.dt)
     with contextlib.suppress(OfsmcError):  # a row that cannot run reports itself later
-        run_batch([dataclasses.replace(row, duration=2 * row.dt)])
+        run_batch([short, short])  # two rows: the batch kernel and its typed list
 
 
 def _indexed_batch(item: tuple[list[int], list[BenchRow]]) -> tuple[list[int], list[dict]]:

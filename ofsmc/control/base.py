@@ -188,9 +188,10 @@ class Controller(ABC):
         sig["tau"] = tau
         return tau
 
-    def lyapunov_spec(self) -> tuple[FloatArray, FloatArray | None] | None:
-        """``(λ, Γ)`` of the Lyapunov function (20) this law decreases (Γ ``None`` without
-        adaptation), or ``None`` when it defines none (the simulator then logs no V)."""
+    def lyapunov_spec(self):
+        """``(λ, adaptation)`` of the Lyapunov function (20) this law decreases — the
+        adaptation law gives V's parameter term (``adaptation.divergence``; ``None`` without
+        adaptation) — or ``None`` when it defines none (the simulator then logs no V)."""
         return None
 
     @abstractmethod

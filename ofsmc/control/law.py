@@ -60,11 +60,19 @@ class CompiledLaw:
                       np.zeros(robot.nv) if known is None else known)
         self.adaptive = adaptation is not None
         if self.adaptive:
-            lo, hi, inv_delta, floor, ceil, project = adaptation.box()
-            self.box = (adaptation.gamma, lo, hi, inv_delta, floor, ceil, bool(project))
+            lo, hi, inv_delta, floor, ceil, project, blocks, gamma_b = adaptation.box()
+            self.box = (adaptation.gamma, lo, hi, inv_delta, floor, ceil, bool(project),
+                        blocks, gamma_b)
         else:
-            one = np.ones(p)
-            self.box = (one, -one, one, one, -one, one, False)
+            self.box = no_adaptation_box(p)
+
+
+def no_adaptation_box(p: int) -> tuple:
+    """The adaptation arguments of a law without adaptation (never read)."""
+    from ofsmc.control.shared import NO_BLOCKS
+
+    one = np.ones(p)
+    return (one, -one, one, one, -one, one, False, NO_BLOCKS, np.zeros(0))
 
 
 def compiled_law(robot, adaptation) -> CompiledLaw | None:
@@ -80,8 +88,8 @@ def compiled_law(robot, adaptation) -> CompiledLaw | None:
 @njit(cache=True)
 def sliding_law(parent, kind, axis, R, Pm, g, qu, vh, qd, qd_d, qdd_d, lam, kfb, ksw, inv_phi,
                 p_ptr, p_row, p_val, pi0, p_in, terms, arm_known, theta, adaptive, gamma, lo, hi,
-                inv_delta, floor, ceil, project, dt, S, tau_cmd, new_theta, vr, ar, w1, w2,
-                pi_hat, model_tau, gfull, grad, Vw, Aw, Fw, Xw, ww, tw, zero, nog):
+                inv_delta, floor, ceil, project, blocks, gamma_b, dt, S, tau_cmd, new_theta, vr,
+                ar, w1, w2, pi_hat, model_tau, gfull, grad, Vw, Aw, Fw, Xw, ww, tw, zero, nog):
     """One sample of the law on joint transforms ``R, Pm`` at the measured q: writes S, the
     torque before saturation and (when ``adaptive``) the next θ̂ into ``new_theta``."""
     n = qu.size
@@ -127,14 +135,15 @@ def sliding_law(parent, kind, axis, R, Pm, g, qu, vh, qd, qd_d, qdd_d, lam, kfb,
             else:
                 xx = ar[i]
             grad[p_in + t_ * n + i] = xx * S[i]
-    adaptation_update(theta, grad, gamma, lo, hi, inv_delta, floor, ceil, dt, project,
-                      new_theta)
+    adaptation_update(theta, grad, gamma, lo, hi, inv_delta, floor, ceil, dt, project, blocks,
+                      gamma_b, new_theta)
 
 
 @njit(cache=True)
 def sliding_law_at(parent, kind, axis, rot, pos, g, qm, qu, vh, qd, qd_d, qdd_d, lam, kfb, ksw,
                    inv_phi, p_ptr, p_row, p_val, pi0, p_in, terms, arm_known, theta, adaptive,
-                   gamma, lo, hi, inv_delta, floor, ceil, project, dt, S, tau_cmd, new_theta):
+                   gamma, lo, hi, inv_delta, floor, ceil, project, blocks, gamma_b, dt, S,
+                   tau_cmd, new_theta):
     """:func:`sliding_law` at the measured position ``qm`` with its own workspace (the
     real-time step's entry point)."""
     n = qm.size
@@ -142,7 +151,8 @@ def sliding_law_at(parent, kind, axis, rot, pos, g, qm, qu, vh, qd, qd_d, qdd_d,
     T.joint_transforms(parent, kind, axis, rot, pos, qm, R, Pm)
     sliding_law(parent, kind, axis, R, Pm, g, qu, vh, qd, qd_d, qdd_d, lam, kfb, ksw, inv_phi,
                 p_ptr, p_row, p_val, pi0, p_in, terms, arm_known, theta, adaptive, gamma, lo, hi,
-                inv_delta, floor, ceil, project, dt, S, tau_cmd, new_theta, np.empty(n),
+                inv_delta, floor, ceil, project, blocks, gamma_b, dt, S, tau_cmd, new_theta,
+                np.empty(n),
                 np.empty(n), np.empty(n), np.empty(n), np.empty(pi0.size), np.empty(n),
                 np.empty(pi0.size), np.empty(theta.size), np.empty((n, 6)), np.empty((n, 6)),
                 np.empty((n, 6)), np.empty((n, 6)), np.empty(n), np.empty(n), np.zeros(n),

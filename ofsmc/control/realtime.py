@@ -35,9 +35,9 @@ __all__ = ["RealtimeStep", "observer_start", "realtime_step_for"]
 # slots of F (floats), in order
 _F_SLOTS = ("axis", "rot", "pos", "g", "p_val", "pi0", "arm_known", "lam", "kfb", "ksw",
             "inv_phi", "gamma", "lo", "hi", "inv_delta", "floor", "ceil", "tau_max", "Ad", "Bd",
-            "Fd", "lev_k0", "lev_k1", "ref", "zero", "nog", "scalars")
+            "Fd", "lev_k0", "lev_k1", "ref", "zero", "nog", "scalars", "gamma_b")
 # slots of I (ints), after the offset table
-_I_SLOTS = ("parent", "kind", "p_ptr", "p_row", "terms", "scalars")
+_I_SLOTS = ("parent", "kind", "p_ptr", "p_row", "terms", "scalars", "blocks")
 _NF, _NI = len(_F_SLOTS), len(_I_SLOTS)
 # the int scalars
 _N, _P, _P_IN, _ADAPTIVE, _PROJECT, _LIMIT, _OF, _VEL, _LEV_SUB, _REF = range(10)
@@ -114,7 +114,7 @@ class RealtimeStep:
         lam, kfb, ksw, phi = controller.gains.vectors(n)
         parent, kind, axis, rot, pos, g = law.tree
         p_ptr, p_row, p_val, pi0, p_in, terms, arm_known = law.param
-        gamma, lo, hi, inv_delta, floor, ceil, project = law.box
+        gamma, lo, hi, inv_delta, floor, ceil, project, blocks, gamma_b = law.box
         p = controller.theta_hat.size
         z2 = np.zeros((2 * n, n))
         ref_code, ref = controller.reference.compiled()
@@ -126,10 +126,12 @@ class RealtimeStep:
              "Ad": obs.Ad if vel == 2 else np.zeros((2 * n, 2 * n)),
              "Bd": obs.Bd if vel == 2 else z2, "Fd": obs.Fd if vel == 2 else z2,
              "lev_k0": lev[0], "lev_k1": lev[1], "ref": ref, "zero": np.zeros(n),
-             "nog": np.zeros(3), "scalars": [controller.dt, float(lev[2])]}
+             "nog": np.zeros(3), "scalars": [controller.dt, float(lev[2])],
+             "gamma_b": gamma_b}
         i = {"parent": parent, "kind": kind, "p_ptr": p_ptr, "p_row": p_row, "terms": terms,
              "scalars": [n, p, p_in, law.adaptive, project, controller.limit.active,
-                         controller.output_feedback, vel, int(lev[3]), ref_code]}
+                         controller.output_feedback, vel, int(lev[3]), ref_code],
+             "blocks": blocks}
         self.F, ftable = _pack(_F_SLOTS, f, float)
         ints, itable = _pack(_I_SLOTS, i, np.int64)
         head = 2 * (_NF + _NI)
@@ -266,6 +268,8 @@ def realtime_step(t, qm, vm, max_q, max_v, F, I, X, XI, W, out):
     k0, k1, ref, zero, nog = _fs(F, I, 21), _fs(F, I, 22), _fs(F, I, 23), _fs(F, I, 24), \
         _fs(F, I, 25)
     parent, kind, p_ptr, p_row, terms = _is(I, 0), _is(I, 1), _is(I, 2), _is(I, 3), _is(I, 4)
+    blocks = _is(I, 6).reshape((-1, 2))
+    gamma_b = _fs(F, I, 27)
     # ------------------------------------------------------------------ outputs, reference
     tau, tau_cmd, S = out[0:n], out[n:2 * n], out[2 * n:3 * n]
     qd, qd_d, qdd_d = out[3 * n:4 * n], out[4 * n:5 * n], out[5 * n:6 * n]
@@ -326,7 +330,8 @@ def realtime_step(t, qm, vm, max_q, max_v, F, I, X, XI, W, out):
     T.joint_transforms(parent, kind, axis, rot, pos, qm, R, Pm)
     sliding_law(parent, kind, axis, R, Pm, g, qu, vh, qd, qd_d, qdd_d, lam, kfb, ksw, inv_phi,
                 p_ptr, p_row, p_val, pi0, p_in, terms, arm_known, theta, adaptive, gamma, lo, hi,
-                inv_delta, floor, ceil, project, dt, S, tau_cmd, new_theta, vr, ar, w1, w2,
+                inv_delta, floor, ceil, project, blocks, gamma_b, dt, S, tau_cmd, new_theta, vr,
+                ar, w1, w2,
                 pi_hat, model_tau, gfull, grad, Vw, Aw, Fw, Xw, ww, tw, zero, nog)
     if adaptive:
         for c in range(p):

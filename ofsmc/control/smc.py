@@ -20,12 +20,33 @@ import numpy as np
 from ofsmc._validation import FloatArray, as_vector, broadcast_vector, require_positive
 from ofsmc.control import kernels
 from ofsmc.control.base import Controller
-from ofsmc.control.shared import GradientAdaptation, SmoothProjection
+from ofsmc.control.shared import GradientAdaptation, LogDetAdaptation, SmoothProjection
 from ofsmc.errors import ConfigError, MeasurementError
 from ofsmc.observers.base import Observer
 from ofsmc.reference import Reference
 
-__all__ = ["AdaptationConfig", "SMCGains", "SlidingModeController"]
+__all__ = ["ADAPTATION_LAWS", "AdaptationConfig", "SMCGains", "SlidingModeController",
+           "log_det_blocks"]
+
+ADAPTATION_LAWS = ("gradient", "log-det")
+
+
+def log_det_blocks(parameterization, p: int) -> np.ndarray:
+    """The log-det law's blocks of θ: ``(start, 10)`` per body for ``full`` and ``payload``,
+    ``(i, 1)`` per mass scale for ``masses``, then ``(j, 1)`` per joint term.
+
+    Raises:
+        ConfigError: another parameterization (``base`` mixes bodies: no cone per block).
+    """
+    par = parameterization
+    kind = getattr(par, "kind", None)
+    if kind not in ("full", "payload", "masses"):
+        raise ConfigError(f"adaptation law 'log-det' needs params full, payload or masses (a "
+                          f"body's parameters, or its mass scale); {kind!r} mixes bodies")
+    size = 10 if kind in ("full", "payload") else 1
+    blocks = [(s0, size) for s0 in range(0, par.inertial_size, size)]
+    blocks += [(j, 1) for j in range(par.inertial_size, p)]
+    return np.array(blocks, dtype=np.int64).reshape(-1, 2)
 
 
 @dataclass(frozen=True)
@@ -75,6 +96,13 @@ class AdaptationConfig:
             projection.
         delta: projection margin δ > 0.
         projection: apply (17); ``False`` gives the plain gradient law.
+        law: ``"gradient"`` ((16) with the box projection (17)) or ``"log-det"`` (the
+            physically consistent law, :class:`~ofsmc.control.shared.LogDetAdaptation`: every
+            body's pseudo-inertia stays positive definite, every mass scale, friction and
+            armature positive; no box) — for ``params="full"``, ``"payload"`` and
+            ``"masses"``.
+        log_det_gain: the log-det law's rate relative to the gradient law's on each body's
+            mass at θ̂(0) (:class:`~ofsmc.control.shared.LogDetAdaptation`).
     """
 
     gamma: float | tuple[float, ...] = 10.0
@@ -82,18 +110,26 @@ class AdaptationConfig:
     upper: float | tuple[float, ...] = 10.0
     delta: float | tuple[float, ...] = 0.5
     projection: bool = True
+    law: str = "gradient"
+    log_det_gain: float = 3.0
 
     def __post_init__(self) -> None:
+        if self.law not in ADAPTATION_LAWS:
+            raise ConfigError(f"adaptation law {self.law!r} is unknown; expected one of "
+                              f"{', '.join(ADAPTATION_LAWS)}")
         require_positive("gamma", self.gamma)
         require_positive("delta", self.delta)
+        require_positive("log_det_gain", self.log_det_gain)
         lo, hi = np.asarray(self.lower, dtype=float), np.asarray(self.upper, dtype=float)
         if self.projection and not np.all(lo < hi):
             raise ConfigError(
                 f"projection bounds lower={self.lower} and upper={self.upper} must satisfy a < b"
             )
 
-    def build(self, p: int) -> GradientAdaptation:
+    def build(self, p: int, parameterization=None) -> GradientAdaptation:
         gamma = broadcast_vector("gamma", self.gamma, p)
+        if self.law == "log-det":
+            return LogDetAdaptation(gamma, log_det_blocks(parameterization, p), self.log_det_gain)
         proj = None
         if self.projection:
             proj = SmoothProjection(
@@ -137,7 +173,10 @@ class SlidingModeController(Controller):
             robot.theta.copy() if theta_hat is None else as_vector("theta_hat", theta_hat, p)
         )
         self.adaptation_config = adaptation
-        self.adaptation = adaptation.build(p) if adaptation is not None else None
+        self.adaptation = (adaptation.build(p, robot.parameterization)
+                           if adaptation is not None else None)
+        if self.adaptation is not None:
+            self.adaptation.start(self.theta0)
         self.theta_hat = self.theta0.copy()
         adaptive, of = self.adaptation is not None, self.output_feedback
         self.name = name or {(False, False): "smc", (False, True): "ofbsmc",
@@ -248,8 +287,8 @@ class SlidingModeController(Controller):
         rt.out = out
         return out[:n]
 
-    def lyapunov_spec(self) -> tuple[FloatArray, FloatArray | None]:
-        return self._lam.copy(), self.gamma
+    def lyapunov_spec(self):
+        return self._lam.copy(), self.adaptation
 
     @property
     def gamma(self) -> FloatArray | None:

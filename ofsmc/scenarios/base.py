@@ -20,7 +20,7 @@ import numpy as np
 
 from ofsmc.control import ControllerSpec, make_controller
 from ofsmc.errors import ConfigError
-from ofsmc.reference import FilteredSquareWave, MinimumJerk, Reference, Sinusoid
+from ofsmc.reference import FilteredSquareWave, MinimumJerk, Reference, Sinusoid, SumOfSines
 from ofsmc.sim import PlantConfig, Result, SimConfig, simulate
 
 __all__ = ["ReferenceSpec", "Scenario", "build", "override", "run_scenario", "scenario_robot"]
@@ -28,13 +28,18 @@ __all__ = ["ReferenceSpec", "Scenario", "build", "override", "run_scenario", "sc
 log = logging.getLogger(__name__)
 
 
+REFERENCE_KINDS = ("square", "sine", "minjerk", "exciting")
+
+
 @dataclass(frozen=True)
 class ReferenceSpec:
     """A reference as data.
 
     Attributes:
-        kind: ``square`` (filtered square wave), ``sine`` or ``minjerk``; ``auto`` lets the
-            robot's defaults choose amplitude and offset (see :mod:`ofsmc.scenarios.defaults`).
+        kind: ``square`` (filtered square wave), ``sine``, ``minjerk`` or ``exciting`` (a sum
+            of sines per joint, :class:`~ofsmc.reference.SumOfSines`, base ``frequency``);
+            ``auto`` lets the robot's defaults choose amplitude and offset (see
+            :mod:`ofsmc.scenarios.defaults`).
         amplitude, offset: [rad] scalar or per joint (``None``: robot default).
         period [s], omega_n [rad/s]: of the square wave; frequency [Hz] of the sine.
     """
@@ -48,8 +53,9 @@ class ReferenceSpec:
     move_time: float = 2.0
 
     def __post_init__(self) -> None:
-        if self.kind not in ("square", "sine", "minjerk"):
-            raise ConfigError(f"reference kind {self.kind!r} must be square, sine or minjerk")
+        if self.kind not in REFERENCE_KINDS:
+            raise ConfigError(f"reference kind {self.kind!r} must be one of "
+                              f"{', '.join(REFERENCE_KINDS)}")
 
     def build(self, nv: int, amplitude: Any, offset: Any) -> Reference:
         amp = amplitude if self.amplitude is None else self.amplitude
@@ -59,6 +65,8 @@ class ReferenceSpec:
                                       omega_n=self.omega_n, offset=off)
         if self.kind == "sine":
             return Sinusoid(nv, amplitude=amp, frequency=self.frequency, offset=off)
+        if self.kind == "exciting":
+            return SumOfSines(nv, amplitude=amp, frequency=self.frequency, offset=off)
         start = np.broadcast_to(np.asarray(off, dtype=float), (nv,)).copy()
         return MinimumJerk(start, start + amp, duration=self.move_time, t0=0.5)
 
@@ -75,6 +83,9 @@ class Scenario:
         sim: :class:`~ofsmc.sim.SimConfig`.
         theta_true: the plant's θ (default: the URDF's).
         theta_hat_factor: if set, the controller starts from θ̂(0) = factor · θ_true.
+        theta_hat_guess: ``"box"`` starts from a wrong but physical guess: half of every
+            body's mass as a uniform cube at its centre of mass
+            (:func:`~ofsmc.robot.pseudo_inertia.box_guess`).
         payload: extra mass [kg] on the last body of the plant only (unknown to the model).
         auto: ``True`` scales gains, adaptation and reference to the robot (the per-robot
             defaults); the paper's scenarios pin everything instead.
@@ -97,6 +108,7 @@ class Scenario:
     sim: SimConfig = field(default_factory=SimConfig)
     theta_true: tuple[float, ...] | None = None
     theta_hat_factor: float | None = None
+    theta_hat_guess: str | None = None
     payload: float = 0.0
     auto: bool = False
     lock: tuple[str, ...] | None = None
@@ -120,6 +132,11 @@ class Scenario:
         if not (isinstance(self.payload, int | float) and math.isfinite(self.payload)
                 and self.payload >= 0):
             raise ConfigError(f"payload={self.payload!r} must be a mass ≥ 0 [kg]")
+        if self.theta_hat_guess not in (None, "box"):
+            raise ConfigError(f"theta_hat_guess={self.theta_hat_guess!r}: expected 'box' or "
+                              "none")
+        if self.theta_hat_guess is not None and self.theta_hat_factor is not None:
+            raise ConfigError("theta_hat_guess and theta_hat_factor both set θ̂(0): give one")
         f = self.theta_hat_factor
         if f is not None and not (isinstance(f, int | float) and math.isfinite(f) and f > 0):
             raise ConfigError(f"theta_hat_factor={f!r} must be > 0 (θ̂(0) = factor · θ)")
@@ -331,6 +348,10 @@ def build(scn: Scenario):
         spec, amplitude, offset = auto_spec(model, scn.controller, scn.reference)
     if scn.theta_hat_factor is not None:
         spec = dataclasses.replace(spec, theta_hat=tuple(scn.theta_hat_factor * theta_true))
+    if scn.theta_hat_guess == "box":
+        from ofsmc.robot.pseudo_inertia import box_guess
+
+        spec = dataclasses.replace(spec, theta_hat=tuple(box_guess(plant)))
     reference = scn.reference.build(model.nv, amplitude, offset)
     # the controller's model carries the structure; θ̂ comes from the spec (default: the URDF's)
     controller = make_controller(spec, model, reference, scn.sim.dt)

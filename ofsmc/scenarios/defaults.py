@@ -75,7 +75,8 @@ def auto_spec(robot, spec: ControllerSpec, ref_spec) -> tuple[ControllerSpec, np
     # joint terms (friction, armature): Γ = 1, in [0, max(3 x, 1)]
     extra = np.asarray(robot.theta[par.inertial_size:], dtype=float)
     top = np.maximum(3.0 * extra, 1.0)
-    adaptation = AdaptationConfig(
+    adaptation = dataclasses.replace(  # the spec's law and projection choice are kept
+        spec.adaptation or AdaptationConfig(),
         gamma=tuple(np.concatenate([gamma, np.ones(extra.size)])),
         lower=tuple(np.concatenate([lower, np.zeros(extra.size)])),
         upper=tuple(np.concatenate([upper, top])),

@@ -29,7 +29,7 @@ import numpy as np
 from numba import njit
 
 from ofsmc.control.kernels import clip_into
-from ofsmc.control.law import CompiledLaw, compressed_columns, sliding_law
+from ofsmc.control.law import CompiledLaw, compressed_columns, no_adaptation_box, sliding_law
 from ofsmc.dynamics import tree as T
 from ofsmc.observers.kernels import velocity_source
 from ofsmc.robot.params import COULOMB_VELOCITY
@@ -117,10 +117,9 @@ def plan_fused(plant, controller, cfg, sensor, q0, v0) -> FusedPlan:
         a["kp"], a["kd"] = controller.gains_pd()
         a["lam"] = a["kfb"] = a["ksw"] = a["inv_phi"] = z
         theta, adaptive = np.zeros(1), False
-        one = np.ones(1)
         param = (*compressed_columns(np.zeros((10 * nv, 1))), ctl_tree.pi, 1,
                  np.zeros(0, dtype=np.int64), z)
-        box = (one, -one, one, one, -one, one, False)
+        box = no_adaptation_box(1)
     else:  # the same arrays the real-time step's compiled law takes
         law = CompiledLaw(ctl_robot, controller.adaptation)
         a["kp"] = a["kd"] = z
@@ -131,7 +130,8 @@ def plan_fused(plant, controller, cfg, sensor, q0, v0) -> FusedPlan:
         adaptive, param, box = law.adaptive, law.param, law.box
     (a["p_ptr"], a["p_row"], a["p_val"], a["pi0"], a["p_in"], a["terms"],
      a["arm_known"]) = param
-    (a["gamma"], a["lo"], a["hi"], a["inv_delta"], a["floor"], a["ceil"], a["project"]) = box
+    (a["gamma"], a["lo"], a["hi"], a["inv_delta"], a["floor"], a["ceil"], a["project"],
+     a["blocks"], a["gamma_b"]) = box
     p = theta.size
     a["adaptive"] = adaptive
     a["tau_max"] = controller.limit.tau_max
@@ -199,7 +199,8 @@ def fused_args(plan: FusedPlan, logs: dict) -> tuple:
         a["kd"], a["ct_pi"], a["p_ptr"], a["p_row"], a["p_val"], a["pi0"], a["p_in"],
         a["terms"], a["arm_known"], a["lam"],
         a["kfb"], a["ksw"], a["inv_phi"], a["adaptive"], a["gamma"], a["lo"], a["hi"],
-        a["inv_delta"], a["floor"], a["ceil"], a["project"], a["tau_max"], a["limit_on"],
+        a["inv_delta"], a["floor"], a["ceil"], a["project"], a["blocks"], a["gamma_b"],
+        a["tau_max"], a["limit_on"],
         a["output_feedback"], a["vel"], a["Ad"], a["Bd"], a["Fd"], a["lev_k0"], a["lev_k1"],
         a["lev_h"], a["lev_sub"], a["obs_pi"], a["obs_arm"], a["w_q"], a["w_tau"], a["res"],
         a["delay"], a["QD"],
@@ -234,21 +235,29 @@ def timed_chunks_many(plans: list[FusedPlan], logs: list[dict], ns: list[int], p
     # chunks of ~1 % of the longest run but at least 1000 samples
     every = max(1000, int(n_arr.max()) // 100) if m else 1000
     total = int(n_arr.sum())
-    # one kernel for one loop and for many (a process loads one compiled loop, not two)
-    groups: dict = {}  # one typed list per argument signature (a typed list holds one type)
-    for i, (plan, lg) in enumerate(zip(plans, logs, strict=True)):
-        args = fused_args(plan, lg)
-        key = str(numba.typeof(args))
-        groups.setdefault(key, ([], numba.typed.List()))
-        groups[key][0].append(i)
-        groups[key][1].append(args)
+    if m == 1:
+        # one loop: its kernel directly. A typed list's methods are compiled in every process
+        # (numba does not cache them: ~1 s, and a Ctrl-C during a compilation is lost)
+        args = fused_args(plans[0], logs[0])
 
-    def advance(limit: int) -> None:
-        for idx, lst in groups.values():
-            sel = np.asarray(idx)
-            c, k = codes[sel].copy(), k_done[sel].copy()
-            _chunk_many(lst, limit, n_arr[sel], c, k)
-            codes[sel], k_done[sel] = c, k
+        def advance(limit: int) -> None:
+            if codes[0] == 0 and k_done[0] < n_arr[0]:
+                codes[0], k_done[0] = _chunk(int(k_done[0]), min(limit, int(n_arr[0])), *args)
+    else:
+        groups: dict = {}  # a typed list per argument signature (a typed list holds one type)
+        for i, (plan, lg) in enumerate(zip(plans, logs, strict=True)):
+            args = fused_args(plan, lg)
+            key = str(numba.typeof(args))
+            groups.setdefault(key, ([], numba.typed.List()))
+            groups[key][0].append(i)
+            groups[key][1].append(args)
+
+        def advance(limit: int) -> None:
+            for idx, lst in groups.values():
+                sel = np.asarray(idx)
+                c, k = codes[sel].copy(), k_done[sel].copy()
+                _chunk_many(lst, limit, n_arr[sel], c, k)
+                codes[sel], k_done[sel] = c, k
 
     advance(1)  # the first call may compile or load
     wall0 = time.perf_counter()
@@ -294,7 +303,8 @@ def _accel(parent, kind, axis, rot, pos, g, pi, arm, damp, coul, fric, q, v, tau
 def _chunk(k0, k1, parent, kind, axis, rot, pos, g, plant_pi, plant_arm, damp, coul, fric,
            ctl_arm, law, kp, kd, ct_pi, p_ptr, p_row, p_val, pi0, p_in, terms, arm_known, lam,
            kfb, ksw, inv_phi,
-           adaptive, gamma, lo, hi, inv_delta, floor, ceil, project, tau_max, limit_on,
+           adaptive, gamma, lo, hi, inv_delta, floor, ceil, project, blocks, gamma_b, tau_max,
+           limit_on,
            output_feedback, vel, Ad, Bd, Fd, lev_k0, lev_k1, lev_h, lev_sub, obs_pi, obs_arm,
            w_q, w_tau, res,
            delay, QD, QDD, QDDD, dt, h, substeps, qmax2, vmax2, max_meas, q, v, theta, x, held,
@@ -364,14 +374,11 @@ def _chunk(k0, k1, parent, kind, axis, rot, pos, g, plant_pi, plant_arm, damp, c
                 L_th[k, c] = theta[c]
             sliding_law(parent, kind, axis, R, Pm, g, qu, vh, qd, qd_d, qdd_d, lam, kfb, ksw,
                         inv_phi, p_ptr, p_row, p_val, pi0, p_in, terms, arm_known, theta,
-                        adaptive, gamma, lo, hi, inv_delta, floor, ceil, project, dt, S, tau_cmd,
-                        new_theta, vr, ar, w1, w2, pi_hat, model_tau, gfull, grad, Vw, Aw, Fw,
-                        Xw, ww, tw, zero, nog)
+                        adaptive, gamma, lo, hi, inv_delta, floor, ceil, project, blocks, gamma_b,
+                        dt, S, tau_cmd, new_theta, vr, ar, w1, w2, pi_hat, model_tau, gfull, grad,
+                        Vw, Aw, Fw, Xw, ww, tw, zero, nog)
             for i in range(n):
                 L_S[k, i] = S[i]
-            if adaptive:
-                for c in range(p):
-                    theta[c] = new_theta[c]
         elif law == 2:  # PD+: M̂ q̈_d + Ĉ(q, q̇) q̇_d + ĝ − K_p e1 − K_d e2
             for i in range(n):
                 vr[i] = qd_d[i]
@@ -391,11 +398,15 @@ def _chunk(k0, k1, parent, kind, axis, rot, pos, g, plant_pi, plant_arm, damp, c
         for i in range(n):
             if not math.isfinite(tau_cmd[i]):
                 finite = False
-        for c in range(p):
-            if not math.isfinite(theta[c]):
-                finite = False
-        if not finite:
+        if law == 0 and adaptive:
+            for c in range(p):
+                if not math.isfinite(new_theta[c]):
+                    finite = False
+        if not finite:  # refused: θ̂ keeps its last finite value (the log up to k is kept)
             return 2, k
+        if law == 0 and adaptive:
+            for c in range(p):
+                theta[c] = new_theta[c]
         if limit_on:
             clip_into(tau_cmd, tau_max, tau)
         else:

@@ -355,6 +355,11 @@ def _finish(prep: _Prepared, status: str, message: str, k_done: int, wall: float
         V = lyapunov(plant_robot, controller, signals_out)
         if V is not None:
             signals_out["V"] = V
+        if "theta_hat" in signals_out:
+            from ofsmc.sim.consistency import consistency_signals
+
+            signals_out.update(consistency_signals(plant_robot, controller,
+                                                   signals_out["theta_hat"]))
         tau_max = [float(x) for x in controller.limit.tau_max]  # inf: no limit
         info = {
             "robot": plant_robot.name,
@@ -580,13 +585,13 @@ def lyapunov(plant_robot, controller: Controller, s: dict[str, FloatArray]) -> F
     spec = controller.lyapunov_spec()
     if spec is None or s["t"].size == 0:
         return None
-    lam, gamma = spec
+    lam, adaptation = spec
     S = np.ascontiguousarray((s["v"] - s["qd_d"]) + lam * (s["q"] - s["q_d"]))
     V = 0.5 * kinetic_form(plant_robot, np.ascontiguousarray(s["q"]), S)
     same = plant_robot.parameterization is controller.robot.parameterization
-    if gamma is not None and same and "theta_hat" in s:
-        err = plant_robot.theta - s["theta_hat"]
-        V += 0.5 * np.sum(err * err / gamma, axis=1)
+    if adaptation is not None and same and "theta_hat" in s:
+        # the law's own metric: ½ θ̃ᵀΓ⁻¹θ̃ (gradient), Σ d_ψ(J‖Ĵ)/γ (log-det)
+        V = V + adaptation.divergence(plant_robot.theta, s["theta_hat"])
     return V
 
 

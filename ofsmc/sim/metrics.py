@@ -62,4 +62,13 @@ def compute_metrics(result, transient: float | None = None) -> dict[str, Any]:
         out["saturated_fraction"] = np.mean(np.abs(s["tau_cmd"]) > tmax, axis=0).tolist()
     else:
         out["saturated_fraction"] = [0.0] * tau.shape[1]
+    if "pseudo_inertia_min_eig" in s and s["pseudo_inertia_min_eig"].size:
+        from ofsmc.robot.pseudo_inertia import NONPHYSICAL
+
+        eig = s["pseudo_inertia_min_eig"]
+        out["min_pseudo_inertia_eig"] = float(np.min(eig))
+        out["nonphysical_samples"] = int(np.sum(np.any(eig < NONPHYSICAL, axis=1)))
+    if "param_distance" in s and s["param_distance"].size:
+        out["param_distance_start"] = float(s["param_distance"][0])
+        out["param_distance_end"] = float(s["param_distance"][-1])
     return out

@@ -32,13 +32,17 @@ def save_figure(fig, path: str | Path, dpi: int = 110) -> Path:
 
 def plot_run(result, path: str | Path, *, joints: Sequence[int] | None = None,
              title: str | None = None) -> Path:
-    """Tracking (desired dashed, output solid), error and torque for each joint, as a PNG."""
+    """Tracking (desired dashed, output solid), error and torque for each joint, as a PNG; with
+    an adaptive law, a fourth row: the smallest eigenvalue of each joint's body's estimated
+    pseudo-inertia (below zero: not physical)."""
     s = result.signals
     nv = s["q"].shape[1]
     joints = list(range(min(nv, 7))) if joints is None else list(joints)
     names = result.meta.get("joint_names") or [f"joint {j + 1}" for j in range(nv)]
-    fig = figure(figsize=(3.0 * len(joints) + 0.5, 6.6))
-    axes = fig.subplots(3, len(joints), squeeze=False, sharex=True)
+    eig = s.get("pseudo_inertia_min_eig")
+    rows = 4 if eig is not None and eig.size and eig.shape[1] == nv else 3
+    fig = figure(figsize=(3.0 * len(joints) + 0.5, 2.2 * rows))
+    axes = fig.subplots(rows, len(joints), squeeze=False, sharex=True)
     t = s["t"]
     for c, j in enumerate(joints):
         ax = axes[0, c]
@@ -47,10 +51,15 @@ def plot_run(result, path: str | Path, *, joints: Sequence[int] | None = None,
         ax.set_title(str(names[j]), fontsize=9)
         axes[1, c].plot(t, s["q"][:, j] - s["q_d"][:, j], "C3", lw=0.8)
         axes[2, c].plot(t, s["tau"][:, j], "C2", lw=0.6)
-        axes[2, c].set_xlabel("t [s]")
+        if rows == 4:
+            axes[3, c].plot(t, eig[:, j], "C4", lw=0.8)
+            axes[3, c].axhline(0.0, color="k", lw=0.5)
+        axes[rows - 1, c].set_xlabel("t [s]")
     axes[0, 0].set_ylabel("q [rad]")
     axes[1, 0].set_ylabel("e1 [rad]")
     axes[2, 0].set_ylabel("τ [N·m]")
+    if rows == 4:
+        axes[3, 0].set_ylabel("λ_min(Ĵ) [kg·m²]")
     axes[0, 0].legend(fontsize=7, loc="best")
     status = "" if result.status == "ok" else f" — {result.status} at t = {result.t_end:.3f} s"
     fig.suptitle((title or f"{result.meta.get('robot', '')} · "
