@@ -86,9 +86,13 @@ def get_argument_parser() -> argparse.ArgumentParser:
                    help="adaptation law of asmc/aofbsmc: gradient with the box projection (17), "
                    "or log-det (every body stays physically consistent; params full, payload, "
                    "masses)")
-    p.add_argument("--reference", choices=("square", "sine", "minjerk", "exciting"),
+    p.add_argument("--reference", choices=("square", "sine", "minjerk", "exciting",
+                                           "excitation"),
                    help="reference kind (exciting: a sum of sines per joint, persistently "
-                   "exciting)")
+                   "exciting; excitation: the Fourier series optimized for identification)")
+    p.add_argument("--theta-hat", metavar="PARAMS.json",
+                   help="start the controller's estimate from identified parameters "
+                   "(ofsmc identify --out)")
     p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                    help="override any scenario field by dotted path, e.g. "
                    "controller.observer.epsilon=0.05 (repeatable)")
@@ -117,6 +121,27 @@ def get_argument_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_replay)
 
     from ofsmc.bench.sweep import DEFAULT_CONTROLLERS, DEFAULT_ROBOTS
+
+    p = sub.add_parser("identify", help="identify inertial parameters from logged runs")
+    p.add_argument("files", nargs="+", metavar="FILE", help="ofsmc result files (.npz) or CSV "
+                   "files of t, q_<joint>…, tau_<joint>…")
+    p.add_argument("--robot", help="the robot (default: the one in the first result file)")
+    p.add_argument("--params", default="base", choices=("base", "full"))
+    p.add_argument("--consistent", action="store_true",
+                   help="full parameters with every body physically consistent (J ≻ 0)")
+    p.add_argument("--cutoff", type=float, default=10.0,
+                   help="zero-phase low-pass cutoff [Hz] (default 10)")
+    p.add_argument("--sampled-torque", action="store_true",
+                   help="the torques were measured at the samples (default: held over each "
+                   "sample, as a controller commands them)")
+    p.add_argument("--friction", action="store_true", help="identify joint friction too")
+    p.add_argument("--armature", action="store_true", help="identify rotor armature too")
+    p.add_argument("--lock", metavar="J1,J2=POS", help="joints locked in the runs")
+    p.add_argument("--out", help="write the parameters (JSON) here")
+    p.add_argument("--urdf", help="write a copy of the URDF with the identified inertias "
+                   "(needs --consistent)")
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
+    p.set_defaults(func=cmd_identify)
 
     p = sub.add_parser("bench", help="the cross-robot benchmark (local processes or Dask)")
     p.add_argument("--robots", default=",".join(DEFAULT_ROBOTS),
@@ -225,6 +250,16 @@ def _scenario_from_args(args: argparse.Namespace):
             scn.controller.adaptation or AdaptationConfig(), law=args.adaptation)))
     if args.reference:
         scn = replace(scn, reference=replace(scn.reference, kind=args.reference))
+    if args.theta_hat:
+        from ofsmc.ident import parameters_pi, read_parameters
+        from ofsmc.scenarios.base import scenario_robot
+
+        model = scenario_robot(scn)
+        pi = parameters_pi(read_parameters(args.theta_hat), model)
+        theta = np.concatenate([model.parameterization.theta_of(pi),
+                                model.theta[model.parameterization.inertial_size:]])
+        scn = replace(scn, theta_hat_factor=None, theta_hat_guess=None,
+                      controller=replace(scn.controller, theta_hat=tuple(theta)))
     sim = scn.sim
     for name in ("duration", "dt", "substeps", "seed", "path"):
         if getattr(args, name) is not None:
@@ -426,6 +461,62 @@ def _nonneg(v):
 def _positive(v):
     """> 0"""
     return v > 0
+
+
+def cmd_identify(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from ofsmc._files import check_writable
+    from ofsmc.ident import identify, write_urdf
+    from ofsmc.robot import load_robot
+
+    for target, what in ((args.out, "--out"), (args.urdf, "--urdf")):
+        if target:
+            check_writable(target, what=what)
+    if args.urdf and not args.consistent:
+        raise ConfigError("--urdf writes physical bodies only: add --consistent")
+    robot_name = args.robot
+    lock = _lock_option(args.lock)
+    if robot_name is None:
+        first = Path(args.files[0])
+        if first.suffix != ".npz":
+            raise ConfigError("--robot is needed for CSV files (a result file names its robot)")
+        from ofsmc.sim import load_result
+
+        meta = load_result(first).meta
+        robot_name = (meta.get("scenario") or {}).get("robot") or meta.get("robot_source")
+        if lock is None and meta.get("locked") is not None:
+            lock = tuple(f"{k}={v}" for k, v in meta["locked"].items())
+    from ofsmc.scenarios.base import lock_map
+
+    robot = load_robot(robot_name, params="base", friction=args.friction,
+                       armature=args.armature,
+                       lock=None if lock is None else lock_map(lock))
+    ident = identify(args.files, robot, params=args.params, consistent=args.consistent,
+                     cutoff=args.cutoff, held=not args.sampled_torque)
+    report = ident.to_dict()
+    if args.out:
+        report["out"] = str(ident.save(args.out))
+    if args.urdf:
+        report["urdf"] = str(write_urdf(robot, ident.pi, args.urdf))
+    if args.json:
+        print(json.dumps(json_safe(report)))
+        return 0
+    kind = "physically consistent full" if ident.consistent else ident.params
+    print(f"{robot.name}: {kind} parameters from {ident.samples} samples of "
+          f"{len(args.files)} file(s); stacked regressor condition number "
+          f"{ident.condition_number:.3g}")
+    print("residual RMS per joint [N·m]: " + "  ".join(f"{x:.3g}" for x in ident.residual_rms))
+    if ident.nonphysical_bodies:
+        print("the unconstrained full solution leaves non-physical: "
+              + ", ".join(ident.nonphysical_bodies))
+    std = ident.std if ident.std is not None else [None] * len(ident.names)
+    for name, value, sd in zip(ident.names, ident.theta, std, strict=False):
+        print(f"  {name:32s} {value: .6g}" + ("" if sd is None else f"  ± {sd:.2g}"))
+    for key in ("out", "urdf"):
+        if key in report:
+            print(f"{key}: {report[key]}")
+    return 0
 
 
 def cmd_bench(args: argparse.Namespace) -> int:

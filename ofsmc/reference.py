@@ -19,6 +19,7 @@ from ofsmc.errors import ConfigError, ShapeError
 __all__ = [
     "Constant",
     "FilteredSquareWave",
+    "FourierSeries",
     "MinimumJerk",
     "Reference",
     "SampledTrajectory",
@@ -331,3 +332,46 @@ class SampledTrajectory(Reference):
             tc = min(max(t, self._t0), self._t1)
             return self._spline(tc), np.zeros(self.nv), np.zeros(self.nv)
         return self._spline(t), self._d1(t), self._d2(t)
+
+
+@dataclass(frozen=True)
+class FourierSeries(Reference):
+    r"""A finite Fourier series per joint (Swevers et al. 1997), period ``1/frequency``:
+
+    .. math:: q_i(t) = c_i + \sum_{l=1}^{L} \frac{a_{il}}{\omega l}\sin(\omega l t)
+              - \frac{b_{il}}{\omega l}\cos(\omega l t), \qquad \omega = 2\pi f,
+
+    so that ``q̇_i = Σ a_il cos(ωlt) + b_il sin(ωlt)``. The identification's excitation
+    trajectory (:func:`ofsmc.ident.excitation_trajectory`) is one.
+    """
+
+    center: FloatArray
+    a: FloatArray
+    b: FloatArray
+    frequency: float = 0.1
+
+    def __post_init__(self) -> None:
+        require_positive("frequency", self.frequency)
+        a, b = np.atleast_2d(np.asarray(self.a, float)), np.atleast_2d(np.asarray(self.b, float))
+        center = np.asarray(self.center, float).ravel()
+        if a.shape != b.shape or a.shape[0] != center.size:
+            raise ConfigError(f"Fourier coefficients a {a.shape} and b {b.shape} must be "
+                              f"(joints, harmonics) with {center.size} joints")
+        object.__setattr__(self, "a", a)
+        object.__setattr__(self, "b", b)
+        object.__setattr__(self, "center", center)
+        object.__setattr__(self, "nv", center.size)
+        object.__setattr__(self, "_w", 2 * np.pi * self.frequency
+                           * np.arange(1, a.shape[1] + 1)[None, :])
+
+    def __call__(self, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+        Q, QD, QDD = self.sample(np.array([float(t)]))
+        return Q[0], QD[0], QDD[0]
+
+    def sample(self, times: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+        t = np.asarray(times, dtype=float)[:, None, None]
+        w = self._w[None]
+        s, c = np.sin(w * t), np.cos(w * t)
+        a, b = self.a[None], self.b[None]
+        q = self.center + np.sum(a / w * s - b / w * c, axis=2)
+        return q, np.sum(a * c + b * s, axis=2), np.sum(-a * w * s + b * w * c, axis=2)

@@ -16,7 +16,7 @@ import numpy as np
 import pinocchio as pin
 
 from ofsmc.errors import RobotLoadError, RobotModelError
-from ofsmc.robot.model import Robot, check_physical, repair_inertias
+from ofsmc.robot.model import Robot, check_physical, repair_inertias, set_inertial_parameters
 from ofsmc.robot.sources import RobotSource, resolve_source
 
 __all__ = ["load_robot"]
@@ -37,6 +37,7 @@ def load_robot(
     friction: bool = False,
     armature: bool = False,
     inertia: str = "check",
+    theta: str | Path | None = None,
 ) -> Robot:
     """Load a fixed-base arm.
 
@@ -60,6 +61,9 @@ def load_robot(
             projected onto ``I1 + I2 ≥ I3``, ``I ≥ 0``, axes and mass kept, see
             :func:`~ofsmc.robot.model.repair_inertias`), logs every change and keeps the list in
             ``robot.inertia_repairs``.
+        theta: a parameters file (``ofsmc identify --out``): the bodies take the identified
+            inertial parameters (the full ones, or the base ones mapped to a representative
+            model) instead of the URDF's; the parameterization is then built on them.
 
     Raises:
         RobotLoadError: unknown name, missing file, malformed XML.
@@ -79,7 +83,13 @@ def load_robot(
         raise ConfigError(f"inertia={inertia!r} must be 'check' (refuse non-physical bodies) or "
                           "'repair' (move them to the nearest physical inertia)")
     repairs = repair_inertias(model, what=str(src.urdf)) if inertia == "repair" else []
-    check_physical(model, what=str(src.urdf))
+    if theta is not None:
+        from ofsmc.ident import parameters_pi, read_parameters
+
+        data = read_parameters(theta)
+        probe = Robot(model, src, params="full", lock=lock_map)
+        set_inertial_parameters(model, parameters_pi(data, probe))
+    check_physical(model, what=str(src.urdf) if theta is None else f"{theta} on {src.urdf}")
 
     def visual_factory(kind: pin.GeometryType = pin.GeometryType.VISUAL) -> pin.GeometryModel:
         dirs = [str(d) for d in src.package_dirs]

@@ -53,6 +53,8 @@ class Parameterization:
         joint_terms: optional per-joint parameters appended to θ after the inertial ones, in
             the order of :data:`JOINT_TERMS`: ``viscous`` (column ``diag(v)``), ``coulomb``
             (``diag(tanh(v/0.01))``), ``armature`` (``diag(a_r)``).
+        regroup: for ``base``, the matrix R of ``θ = R π`` (the regrouping the torques see:
+            ``θ = π₁ + K π₂``); ``None`` when θ follows from π by least squares through P.
     """
 
     kind: str
@@ -62,6 +64,7 @@ class Parameterization:
     columns: np.ndarray | None
     has_known_part: bool
     joint_terms: tuple[str, ...] = ()
+    regroup: FloatArray | None = None
 
     @property
     def size(self) -> int:
@@ -118,7 +121,10 @@ class Parameterization:
         return out
 
     def theta_of(self, pi: FloatArray) -> FloatArray:
-        """The θ that reproduces ``pi``'s torques (least squares through ``P``)."""
+        """The θ that reproduces ``pi``'s torques: the regrouping for ``base``, else least
+        squares through ``P``."""
+        if self.regroup is not None:
+            return self.regroup @ pi
         theta, *_ = np.linalg.lstsq(self.P, pi - self.pi0, rcond=None)
         return theta
 
@@ -184,7 +190,11 @@ def base(
     rng = np.random.default_rng(seed)
     W = np.vstack([sample_regressor(rng) for _ in range(samples)])
     scale = np.linalg.norm(W, axis=0)
-    scale[scale == 0] = 1.0
+    # a column that is rounding noise (Panda: a link's COM along its own joint's axis, ~1e-15)
+    # must not be scaled up into an "independent" parameter: it is no parameter at all
+    unseen = scale <= 1e-10 * scale.max()
+    W[:, unseen] = 0.0
+    scale[unseen] = 1.0
     _, R, perm = scipy.linalg.qr(W / scale, mode="economic", pivoting=True)
     diag = np.abs(np.diag(R))
     rank = int(np.sum(diag > rtol * diag[0]))
@@ -199,7 +209,11 @@ def base(
     pi0 = pi - P @ theta_nom
     all_names = [f"{b}.{p}" for b in body_names for p in PI_NAMES]
     names = tuple(all_names[i] + ("+" if _has_mix(K, j) else "") for j, i in enumerate(independent))
-    return Parameterization("base", names, P, pi0, independent, False)
+    R = np.zeros((rank, pi.size))
+    R[np.arange(rank), independent] = 1.0
+    if dependent.size:
+        R[:, dependent] = K
+    return Parameterization("base", names, P, pi0, independent, False, regroup=R)
 
 
 def _has_mix(K: FloatArray, row: int) -> bool:

@@ -28,7 +28,7 @@ __all__ = ["ReferenceSpec", "Scenario", "build", "override", "run_scenario", "sc
 log = logging.getLogger(__name__)
 
 
-REFERENCE_KINDS = ("square", "sine", "minjerk", "exciting")
+REFERENCE_KINDS = ("square", "sine", "minjerk", "exciting", "excitation")
 
 
 @dataclass(frozen=True)
@@ -36,8 +36,10 @@ class ReferenceSpec:
     """A reference as data.
 
     Attributes:
-        kind: ``square`` (filtered square wave), ``sine``, ``minjerk`` or ``exciting`` (a sum
-            of sines per joint, :class:`~ofsmc.reference.SumOfSines`, base ``frequency``);
+        kind: ``square`` (filtered square wave), ``sine``, ``minjerk``, ``exciting`` (a sum
+            of sines per joint, :class:`~ofsmc.reference.SumOfSines`, base ``frequency``) or
+            ``excitation`` (the Fourier series optimized for identification on the robot,
+            :func:`ofsmc.ident.excitation_trajectory`; amplitude and offset unused);
             ``auto`` lets the robot's defaults choose amplitude and offset (see
             :mod:`ofsmc.scenarios.defaults`).
         amplitude, offset: [rad] scalar or per joint (``None``: robot default).
@@ -67,6 +69,9 @@ class ReferenceSpec:
             return Sinusoid(nv, amplitude=amp, frequency=self.frequency, offset=off)
         if self.kind == "exciting":
             return SumOfSines(nv, amplitude=amp, frequency=self.frequency, offset=off)
+        if self.kind == "excitation":
+            raise ConfigError("the excitation reference is built on a robot: "
+                              "ofsmc.ident.excitation_trajectory(robot)")
         start = np.broadcast_to(np.asarray(off, dtype=float), (nv,)).copy()
         return MinimumJerk(start, start + amp, duration=self.move_time, t0=0.5)
 
@@ -352,10 +357,29 @@ def build(scn: Scenario):
         from ofsmc.robot.pseudo_inertia import box_guess
 
         spec = dataclasses.replace(spec, theta_hat=tuple(box_guess(plant)))
-    reference = scn.reference.build(model.nv, amplitude, offset)
+    if scn.reference.kind == "excitation":
+        reference = _excitation(model)
+    else:
+        reference = scn.reference.build(model.nv, amplitude, offset)
     # the controller's model carries the structure; θ̂ comes from the spec (default: the URDF's)
     controller = make_controller(spec, model, reference, scn.sim.dt)
     return plant, controller, scn.sim
+
+
+_EXCITATIONS: dict[tuple, Any] = {}
+
+
+def _excitation(model):
+    """The robot's optimized excitation trajectory, computed once per process (~1–2 s)."""
+    from ofsmc.ident import excitation_trajectory
+
+    key = (str(model.source.urdf), repr(sorted(model.locked.items())))
+    if key not in _EXCITATIONS:
+        ex = excitation_trajectory(model)
+        log.info("%s: excitation trajectory, condition number %.3g (random start %.3g)",
+                 model.name, ex.condition_number, ex.random_condition_number)
+        _EXCITATIONS[key] = ex.reference
+    return _EXCITATIONS[key]
 
 
 def run_scenario(scn: Scenario, *, progress: Callable[[int, int], None] | None = None,

@@ -1,0 +1,193 @@
+"""Identification from logged runs: exact on noise-free data, physically consistent under
+noise, the excitation trajectory, the parameters going back in, and the errors."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import ofsmc
+from ofsmc.ident import (
+    IdentificationError,
+    excitation_trajectory,
+    identify,
+    load_log,
+    predict_torque,
+    write_urdf,
+)
+from ofsmc.reference import SumOfSines
+from ofsmc.scenarios import PAPER_NOISE, default_scenario, run_scenario
+from ofsmc.scenarios.defaults import default_amplitude_offset
+
+
+def inverse_dynamics_csv(robot, path: Path, seconds: float = 20.0, reference=None) -> Path:
+    """Noise-free data: q along a smooth reference, τ = RNEA(q, q̇, q̈) at the samples."""
+    amp, off = default_amplitude_offset(robot)
+    ref = reference or SumOfSines(robot.nv, amplitude=amp, offset=off, frequency=0.25)
+    t = np.arange(round(seconds / 1e-3)) * 1e-3
+    Q, V, A = ref.sample(t)
+    T = np.array([pin.rnea(robot.model, robot.data, robot.configuration(Q[k]), V[k], A[k])
+                  for k in range(t.size)])
+    header = ",".join(["t", *(f"q_{j}" for j in robot.joint_names),
+                       *(f"tau_{j}" for j in robot.joint_names)])
+    np.savetxt(path, np.column_stack([t, Q, T]), delimiter=",", fmt="%.17g", header=header,
+               comments="")
+    return path
+
+
+@pytest.mark.parametrize("name", ["two_link_planar", "three_link_planar_vertical", "ur5",
+                                  "kinova", "z1"])
+def test_noise_free_data_give_the_true_base_parameters(name, tmp_path) -> None:
+    robot = ofsmc.load_robot(name, params="base")
+    csv = inverse_dynamics_csv(robot, tmp_path / "run.csv")
+    ident = identify([csv], robot, cutoff=30.0, held=False)
+    theta = robot.theta
+    err = np.abs(ident.theta - theta) / np.abs(theta).max()
+    assert err.max() < 1e-7, (ident.names[int(np.argmax(err))], err.max())
+    assert ident.residual_rms.max() < 1e-5 * np.abs(theta).max()
+    assert ident.std is not None and np.isfinite(ident.condition_number)
+
+
+@pytest.fixture(scope="module")
+def noisy_runs(tmp_path_factory):
+    """UR5 under the paper's noise: the excitation run to identify from, another to predict."""
+    out = tmp_path_factory.mktemp("runs")
+    files = []
+    for kind, seed, duration in (("excitation", 0, 20.0), ("exciting", 1, 8.0)):
+        scn = default_scenario("ur5", "aofbsmc")
+        scn = dataclasses.replace(scn, reference=dataclasses.replace(scn.reference, kind=kind),
+                                  sim=dataclasses.replace(scn.sim, duration=duration,
+                                                          noise=PAPER_NOISE, seed=seed))
+        res = run_scenario(scn, design=False)
+        assert res.status == "ok"
+        files.append(res.save(out / f"{kind}.npz"))
+    return files
+
+
+def test_with_noise_the_consistent_solution_is_physical_and_predicts(noisy_runs) -> None:
+    fit, held_out = noisy_runs
+    robot = ofsmc.load_robot("ur5", params="base")
+    base = identify([fit], robot)
+    cons = identify([fit], robot, consistent=True)
+    assert cons.consistent and min(cons.min_pseudo_inertia_eig) > 0
+    log = load_log(held_out, robot)
+    rms = {}
+    for name, ident in (("base", base), ("consistent", cons)):
+        pred, meas = predict_torque(ident, robot, log)
+        rms[name] = np.sqrt(np.mean((pred - meas) ** 2, axis=0))
+    assert np.all(rms["consistent"] <= 1.1 * rms["base"])
+    # the base estimate is close to the truth where the data are informative
+    rel = np.abs(base.theta - robot.theta) / base.std
+    assert np.median(rel) < 5.0
+
+
+def test_the_excitation_trajectory_meets_its_limits_and_beats_a_random_one() -> None:
+    robot = ofsmc.load_robot("ur5", params="base")
+    ex = excitation_trajectory(robot)
+    lim = ex.limits
+    t = np.linspace(0, 1 / ex.reference.frequency, 4001)
+    q, v, a = ex.reference.sample(t)
+    assert np.all(np.abs(q - lim["center"]) <= lim["position"] * (1 + 1e-6))
+    assert np.all(q >= robot.position_lower) and np.all(q <= robot.position_upper)
+    assert np.all(np.abs(v) <= lim["velocity"] * (1 + 1e-6))
+    assert np.all(np.abs(v) <= robot.velocity_limit)
+    assert np.all(np.abs(a) <= lim["acceleration"] * (1 + 1e-6))
+    assert ex.condition_number < 0.7 * ex.random_condition_number
+
+
+def test_the_parameters_go_back_in(noisy_runs, tmp_path) -> None:
+    robot = ofsmc.load_robot("ur5", params="base")
+    ident = identify([noisy_runs[0]], robot, consistent=True)
+    params = ident.save(tmp_path / "p.json")
+    loaded = ofsmc.load_robot("ur5", theta=params)
+    np.testing.assert_allclose(loaded.pi, ident.pi, atol=1e-14)
+    urdf = write_urdf(robot, ident.pi, tmp_path / "ur5_identified.urdf")
+    again = ofsmc.load_robot(str(urdf))
+    np.testing.assert_allclose(again.pi, ident.pi, atol=1e-12)
+    # the base parameters of the written model are the identified ones
+    np.testing.assert_allclose(again.with_parameterization("base").theta,
+                               robot.parameterization.theta_of(ident.pi), atol=1e-9)
+
+
+def test_identify_refuses_what_it_cannot_identify(tmp_path, noisy_runs) -> None:
+    robot = ofsmc.load_robot("kinova", params="base")
+    with pytest.raises(IdentificationError, match=r"the run is of 'ur5'.*not of kinova"):
+        identify([noisy_runs[0]], robot)
+    short = inverse_dynamics_csv(robot, tmp_path / "short.csv", seconds=0.04)
+    with pytest.raises(IdentificationError, match="samples; need at least 50"):
+        identify([short], robot, held=False)
+    few = inverse_dynamics_csv(robot, tmp_path / "few.csv", seconds=0.3)
+    with pytest.raises(IdentificationError, match="equations for .* parameters; need at least"):
+        identify([few], robot, held=False, cutoff=5.0)
+    from ofsmc.reference import Sinusoid
+
+    one = np.zeros(robot.nv)
+    one[0] = 0.5  # only the first joint moves: the others' parameters are not excited
+    still = inverse_dynamics_csv(robot, tmp_path / "still.csv",
+                                 reference=Sinusoid(robot.nv, amplitude=one, frequency=0.3,
+                                                    offset=robot.posture()))
+    with pytest.raises(IdentificationError, match="rank-deficient .* do not excite"):
+        identify([still], robot, held=False)
+    bad = tmp_path / "bad.csv"
+    bad.write_text("t,a,b\n0,1,2\n")
+    with pytest.raises(IdentificationError, match="header"):
+        identify([bad], robot)
+
+
+def test_the_cli_identifies_and_starts_a_controller_there(noisy_runs, tmp_path) -> None:
+    out = subprocess.run(
+        [sys.executable, "-m", "ofsmc", "identify", str(noisy_runs[0]), "--consistent",
+         "--out", str(tmp_path / "p.json"), "--json"], capture_output=True, text=True,
+        timeout=300)
+    assert out.returncode == 0, out.stderr
+    report = json.loads(out.stdout)
+    assert report["consistent"] and report["robot"] == "ur5"
+    assert min(report["min_pseudo_inertia_eig"]) > 0 and report["condition_number"] > 1
+    run = subprocess.run(
+        [sys.executable, "-m", "ofsmc", "run", "--robot", "ur5", "--theta-hat",
+         str(tmp_path / "p.json"), "--duration", "0.5", "--json",
+         "--out", str(tmp_path / "r.npz")], capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    from ofsmc.sim import load_result
+
+    res = load_result(tmp_path / "r.npz")
+    theta0 = res.signals["theta_hat"][0]
+    model = ofsmc.load_robot("ur5", params="masses")
+    expected = model.parameterization.theta_of(np.asarray(report["pi"]))
+    np.testing.assert_allclose(theta0, expected, rtol=1e-9)
+
+
+def test_joint_friction_columns_are_identified(tmp_path) -> None:
+    """τ = RNEA + F_v q̇ (+ F_c tanh(q̇/0.01)): the friction columns come back too — the
+    viscous one to the filter's accuracy; the Coulomb one, whose tanh switches within 0.01
+    rad/s (a step the low-pass smears), to a few per cent."""
+    from ofsmc.robot.params import coulomb_sign
+
+    robot = ofsmc.load_robot("ur5", params="base", friction=True)
+    amp, off = default_amplitude_offset(robot)
+    ref = SumOfSines(robot.nv, amplitude=amp, offset=off, frequency=0.25)
+    t = np.arange(20000) * 1e-3
+    Q, V, A = ref.sample(t)
+    n = robot.nv
+    fv, fc = np.linspace(0.5, 2.0, n), np.linspace(0.1, 0.6, n)
+    header = ",".join(["t", *(f"q_{j}" for j in robot.joint_names),
+                       *(f"tau_{j}" for j in robot.joint_names)])
+    for coulomb, tol_v, tol_c in ((0.0, 1e-6, None), (1.0, 3e-2, 0.1)):
+        T = np.array([pin.rnea(robot.model, robot.data, robot.configuration(Q[k]), V[k], A[k])
+                      + fv * V[k] + coulomb * fc * coulomb_sign(V[k]) for k in range(t.size)])
+        path = tmp_path / f"f{coulomb}.csv"
+        np.savetxt(path, np.column_stack([t, Q, T]), delimiter=",", fmt="%.17g",
+                   header=header, comments="")
+        ident = identify([path], robot, cutoff=30.0, held=False)
+        np.testing.assert_allclose(ident.theta[-2 * n:-n], fv, rtol=tol_v)
+        if tol_c is None:
+            np.testing.assert_allclose(ident.theta[-n:], 0.0, atol=1e-5)
+        else:
+            np.testing.assert_allclose(ident.theta[-n:], fc, rtol=tol_c)
