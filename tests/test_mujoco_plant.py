@@ -156,6 +156,10 @@ def test_results_record_the_plant_and_load_back(tmp_path) -> None:
     assert meta["effects"]["armature"] == [0.01] * 6
     assert meta["effects"]["frictionloss"] == [0.1] * 6
     assert meta["config"]["engine"] == "mujoco"
+    from ofsmc.viz.replay import write_html
+
+    html = write_html(load_result(path), tmp_path / "replay.html", fps=10)
+    assert html.stat().st_size > 100_000  # the replay works on a MuJoCo-plant result
 
 
 def test_plant_options_are_checked() -> None:
