@@ -706,3 +706,25 @@ def test_every_known_robot_loads_and_passes_the_identity(name, rng):
     tau = robot.mass_matrix(q) @ ar + robot.coriolis_matrix(q, v) @ vr + robot.gravity(q)
     np.testing.assert_allclose(robot.regressor(q, v, vr, ar) @ robot.theta, tau,
                                atol=1e-9 * max(1.0, np.abs(tau).max()))
+
+
+def test_the_kernel_cache_follows_every_source_file(tmp_path: Path) -> None:
+    """numba checks only a function's own file; ofsmc keys its cache folder on all of them, so
+    editing any module (size or time) moves the cache, and nothing else does."""
+    from ofsmc._numba_cache import cache_dir
+
+    pkg = tmp_path / "pkg"
+    (pkg / "sub").mkdir(parents=True)
+    (pkg / "a.py").write_text("x = 1\n")
+    (pkg / "sub" / "b.py").write_text("y = 2\n")
+    first = cache_dir(pkg, tmp_path / "cache")
+    assert cache_dir(pkg, tmp_path / "cache") == first
+    os.utime(pkg / "sub" / "b.py", ns=(1, 10**9))
+    second = cache_dir(pkg, tmp_path / "cache")
+    assert second != first
+    (pkg / "notes.txt").write_text("not a source")
+    assert cache_dir(pkg, tmp_path / "cache") == second
+    import numba
+
+    assert os.environ.get("NUMBA_CACHE_DIR") and numba.config.CACHE_DIR == os.environ[
+        "NUMBA_CACHE_DIR"]

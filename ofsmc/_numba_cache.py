@@ -1,0 +1,45 @@
+"""Where numba caches ofsmc's compiled kernels: a folder per state of the package's sources.
+
+numba's on-disk cache (``cache=True``) checks only the file that defines a function: a kernel
+that inlines one from another module keeps running the old code after that module is edited
+(an editable install, a user trying a change). Keying the cache folder on every source file's
+size and modification time makes any edit start from a clean cache (the first process then
+compiles again, ~15 s), and an unchanged install reuses its kernels. ``NUMBA_CACHE_DIR`` set by
+the user wins.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from pathlib import Path
+
+__all__ = ["cache_dir", "use_source_keyed_cache"]
+
+
+def cache_dir(package: Path, root: Path) -> Path:
+    """``root/<hash of package's .py files: path, size, mtime>``."""
+    digest = hashlib.sha256()
+    for path in sorted(package.rglob("*.py")):
+        st = path.stat()
+        digest.update(f"{path.relative_to(package)}:{st.st_size}:{st.st_mtime_ns};".encode())
+    return root / digest.hexdigest()[:16]
+
+
+def use_source_keyed_cache() -> None:
+    """Point numba's cache at :func:`cache_dir` (before any ofsmc kernel is defined)."""
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        return
+    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "ofsmc" / "numba"
+    try:
+        folder = cache_dir(Path(__file__).resolve().parent, base)
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError:  # an unwritable home: numba's default (beside the sources)
+        return
+    os.environ["NUMBA_CACHE_DIR"] = str(folder)
+    import sys
+
+    if "numba" in sys.modules:  # already imported: its config was read; set it too
+        import numba
+
+        numba.config.CACHE_DIR = str(folder)
