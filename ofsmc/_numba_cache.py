@@ -26,6 +26,20 @@ def cache_dir(package: Path, root: Path) -> Path:
     return root / digest.hexdigest()[:16]
 
 
+#: a cache folder of another source state unused this long [s] is removed
+STALE = 30 * 24 * 3600.0
+
+
+def _prune(base: Path, keep: Path) -> None:
+    import shutil
+    import time
+
+    now = time.time()
+    for other in base.iterdir():
+        if other != keep and other.is_dir() and now - other.stat().st_mtime > STALE:
+            shutil.rmtree(other, ignore_errors=True)
+
+
 def use_source_keyed_cache() -> None:
     """Point numba's cache at :func:`cache_dir` (before any ofsmc kernel is defined)."""
     if os.environ.get("NUMBA_CACHE_DIR"):
@@ -34,6 +48,8 @@ def use_source_keyed_cache() -> None:
     try:
         folder = cache_dir(Path(__file__).resolve().parent, base)
         folder.mkdir(parents=True, exist_ok=True)
+        os.utime(folder)  # "last used": folders of other source states unused for long go
+        _prune(base, keep=folder)
     except OSError:  # an unwritable home: numba's default (beside the sources)
         return
     os.environ["NUMBA_CACHE_DIR"] = str(folder)

@@ -728,3 +728,12 @@ def test_the_kernel_cache_follows_every_source_file(tmp_path: Path) -> None:
 
     assert os.environ.get("NUMBA_CACHE_DIR") and numba.config.CACHE_DIR == os.environ[
         "NUMBA_CACHE_DIR"]
+    from ofsmc._numba_cache import STALE, _prune
+
+    old, recent = tmp_path / "cache" / "old", tmp_path / "cache" / "recent"
+    for d in (old, recent, second):
+        d.mkdir(parents=True, exist_ok=True)
+    os.utime(old, (1.0, 1.0))
+    os.utime(second, (1.0, 1.0))  # the one in use is kept whatever its time
+    _prune(tmp_path / "cache", keep=second)
+    assert not old.exists() and recent.exists() and second.exists() and STALE > 86400
