@@ -25,24 +25,38 @@ def _in_main_thread() -> bool:
     return threading.current_thread() is threading.main_thread()
 
 
+#: a signal this soon [s] after the one that interrupted is recorded, not raised: the first
+#: interrupt's handling (stopping the loop, keeping the log, saving) must not be cut short by a
+#: double tap, whose second signal can land between two shielded blocks
+SETTLE = 2.0
+_raised_at: list[float] = []
+
+
 def _raise_interrupt(signum, frame) -> None:
+    import time
+
     _last.append(signum)
+    now = time.monotonic()
+    if _raised_at and now - _raised_at[-1] < SETTLE:
+        return
+    _raised_at.append(now)
     raise KeyboardInterrupt(signal.Signals(signum).name)
 
 
 def _note_sigint(signum, frame) -> None:
-    _last.append(signum)
-    raise KeyboardInterrupt
+    _raise_interrupt(signum, frame)
 
 
 @contextmanager
 def terminate_as_interrupt() -> Iterator[None]:
     """Inside, SIGTERM raises ``KeyboardInterrupt`` like Ctrl-C does, so a run stops with status
-    ``interrupted`` and keeps its log instead of dying with nothing saved."""
+    ``interrupted`` and keeps its log instead of dying with nothing saved. A second signal
+    within :data:`SETTLE` seconds of the one that raised is recorded only."""
     if not _in_main_thread():
         yield
         return
     _last.clear()
+    _raised_at.clear()
     old_term = signal.signal(signal.SIGTERM, _raise_interrupt)
     old_int = signal.signal(signal.SIGINT, _note_sigint)
     try:

@@ -737,3 +737,25 @@ def test_the_kernel_cache_follows_every_source_file(tmp_path: Path) -> None:
     os.utime(second, (1.0, 1.0))  # the one in use is kept whatever its time
     _prune(tmp_path / "cache", keep=second)
     assert not old.exists() and recent.exists() and second.exists() and STALE > 86400
+
+
+def test_a_double_tap_interrupts_once() -> None:
+    """A second Ctrl-C right after the first is recorded, not raised (it could otherwise land
+    between the shielded blocks that keep the log and save it); a later one raises again."""
+    from ofsmc._signals import SETTLE, exit_code, terminate_as_interrupt
+
+    caught = 0
+    with terminate_as_interrupt():
+        try:
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.05)
+        except KeyboardInterrupt:
+            caught += 1
+        os.kill(os.getpid(), signal.SIGINT)  # within SETTLE of the first: recorded only
+        time.sleep(0.05)
+        assert caught == 1 and exit_code() == 130
+        time.sleep(SETTLE + 0.1)
+        with pytest.raises(KeyboardInterrupt):
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(0.05)
+    assert exit_code() == 143
