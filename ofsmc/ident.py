@@ -219,8 +219,7 @@ def identify(files, robot, *, params: str = "base", consistent: bool = False,
         raise IdentificationError("no files to identify from")
     logs = [load_log(f, robot) for f in files]
     terms = robot.parameterization.joint_terms
-    full_robot = robot if robot.parameterization.kind == "full" else \
-        robot.with_parameterization("full", joint_terms=terms)
+    full_robot = _as_kind(robot, "full")
     Yf, tau = _stack(full_robot, logs, cutoff, held)
     nb = full_robot.pi.size // 10
     pf = full_robot.parameterization
@@ -232,12 +231,7 @@ def identify(files, robot, *, params: str = "base", consistent: bool = False,
         names = list(pf.names)
         P = np.eye(A.shape[1])
     else:  # base (the consistent solution's report too: what the data can identify)
-        base = robot if robot.parameterization.kind == "base" else \
-            robot.with_parameterization("base", joint_terms=terms)
-        pb = base.parameterization
-        P = np.zeros((Yf.shape[1], pb.size))
-        P[: pf.inertial_size, : pb.inertial_size] = pb.P
-        P[pf.inertial_size:, pb.inertial_size:] = np.eye(pb.size - pb.inertial_size)
+        P, pb = _base_map(robot)
         A = Yf @ P
         names = list(pb.names)
     rows = A.shape[0]
@@ -352,20 +346,25 @@ def _consistent(out: Identification, Yf, tau, w, theta_urdf, nb, prior_weight) -
 def predict_torque(ident: Identification, robot, log: Log, cutoff: float = 10.0
                    ) -> tuple[FloatArray, FloatArray]:
     """``(τ predicted, τ logged)`` on another run (filtered alike): the held-out check."""
-    terms = robot.parameterization.joint_terms
-    full_robot = robot if robot.parameterization.kind == "full" else \
-        robot.with_parameterization("full", joint_terms=terms)
-    Yf, tau = _stack(full_robot, [log], cutoff)
-    if ident.params == "full":
-        theta = ident.theta
-    else:
-        base = robot.with_parameterization("base", joint_terms=terms)
-        pb, pf = base.parameterization, full_robot.parameterization
-        P = np.zeros((Yf.shape[1], pb.size))
-        P[: pf.inertial_size, : pb.inertial_size] = pb.P
-        P[pf.inertial_size:, pb.inertial_size:] = np.eye(pb.size - pb.inertial_size)
-        return (Yf @ P @ ident.theta).reshape(-1, robot.nv), tau.reshape(-1, robot.nv)
+    Yf, tau = _stack(_as_kind(robot, "full"), [log], cutoff)
+    theta = ident.theta if ident.params == "full" else _base_map(robot)[0] @ ident.theta
     return (Yf @ theta).reshape(-1, robot.nv), tau.reshape(-1, robot.nv)
+
+
+def _as_kind(robot, kind: str):
+    """``robot`` with the ``full`` or ``base`` parameterization (its joint terms kept)."""
+    par = robot.parameterization
+    return robot if par.kind == kind else \
+        robot.with_parameterization(kind, joint_terms=par.joint_terms)
+
+
+def _base_map(robot):
+    """``(P, base parameterization)``: the full θ (π and the joint terms) of base θ, ``P θ``."""
+    pf, pb = _as_kind(robot, "full").parameterization, _as_kind(robot, "base").parameterization
+    P = np.zeros((pf.size, pb.size))
+    P[: pf.inertial_size, : pb.inertial_size] = pb.P
+    P[pf.inertial_size:, pb.inertial_size:] = np.eye(pb.size - pb.inertial_size)
+    return P, pb
 
 
 #: the excitation's defaults: harmonics, base frequency [Hz], samples per period in the

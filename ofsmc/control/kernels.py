@@ -14,6 +14,7 @@ import math
 import numpy as np
 from numba import njit
 
+from ofsmc.dynamics.tree import cholesky_into
 from ofsmc.robot.pseudo_inertia import gradient_matrix, pi_from_pseudo, pseudo_inertia
 
 __all__ = [
@@ -161,8 +162,8 @@ def mirror_update(theta, g, blocks, gamma_b, dt, out):
             continue
         _pseudo(theta, s0, J)
         _grad_matrix(g, s0, G)
-        _cholesky4(J, L)
-        _congruence_t(L, G, T1, A)  # A = Lᵀ G L
+        cholesky_into(J, L)
+        _congruence(L, G, T1, A, True)  # A = Lᵀ G L
         norm = 0.0
         for i in range(4):
             for j in range(4):
@@ -174,31 +175,13 @@ def mirror_update(theta, g, blocks, gamma_b, dt, out):
                 for j in range(4):
                     A[i, j] *= MAX_RELATIVE_STEP / norm
         _expm_sym(A, E, T1, T2)
-        _congruence(L, E, T1, J)  # J⁺ = L E Lᵀ
+        _congruence(L, E, T1, J, False)  # J⁺ = L E Lᵀ
         for i in range(4):
             for j in range(i + 1, 4):
                 x = 0.5 * (J[i, j] + J[j, i])
                 J[i, j] = x
                 J[j, i] = x
         _unpseudo(J, out, s0)
-
-
-@njit(cache=True)
-def _cholesky4(J, L):
-    """Lower-triangular ``L`` with ``L Lᵀ = J`` (NaN if J is not positive definite)."""
-    n = J.shape[0]
-    for i in range(n):
-        for j in range(n):
-            L[i, j] = 0.0
-    for i in range(n):
-        for j in range(i + 1):
-            acc = J[i, j]
-            for k in range(j):
-                acc -= L[i, k] * L[j, k]
-            if i == j:
-                L[i, i] = math.sqrt(acc) if acc > 0.0 else math.nan
-            else:
-                L[i, j] = acc / L[j, j]
 
 
 @njit(cache=True)
@@ -213,28 +196,21 @@ def _matmul(X, Y, out):
 
 
 @njit(cache=True)
-def _congruence_t(L, G, tmp, out):
-    """``out = Lᵀ G L``."""
-    _matmul(G, L, tmp)
+def _congruence(L, X, tmp, out, inner):
+    """``out = Lᵀ X L`` when ``inner``, else ``L X Lᵀ``: ``out = A X Aᵀ`` with ``A = Lᵀ``
+    or ``L``."""
     n = L.shape[0]
+    for i in range(n):
+        for m in range(n):
+            acc = 0.0
+            for k in range(n):
+                acc += (L[k, i] if inner else L[i, k]) * X[k, m]
+            tmp[i, m] = acc
     for i in range(n):
         for j in range(n):
             acc = 0.0
-            for k in range(n):
-                acc += L[k, i] * tmp[k, j]
-            out[i, j] = acc
-
-
-@njit(cache=True)
-def _congruence(L, E, tmp, out):
-    """``out = L E Lᵀ``."""
-    _matmul(L, E, tmp)
-    n = L.shape[0]
-    for i in range(n):
-        for j in range(n):
-            acc = 0.0
-            for k in range(n):
-                acc += tmp[i, k] * L[j, k]
+            for m in range(n):
+                acc += tmp[i, m] * (L[m, j] if inner else L[j, m])
             out[i, j] = acc
 
 

@@ -501,10 +501,12 @@ def mass_matrix_kin(parent, kind, axis, R, P, pi, armature, M):
 
 
 @njit(cache=True)
-def cholesky_solve(M, b, out):
-    """``out = M⁻¹ b`` for symmetric positive definite M (in place on a copy)."""
-    n = b.size
-    L = np.zeros((n, n))
+def cholesky_into(M, L):
+    """Lower-triangular ``L`` with ``L Lᵀ = M`` (NaN where M is not positive definite)."""
+    n = M.shape[0]
+    for i in range(n):
+        for j in range(n):
+            L[i, j] = 0.0
     for i in range(n):
         for j in range(i + 1):
             acc = M[i, j]
@@ -514,6 +516,14 @@ def cholesky_solve(M, b, out):
                 L[i, i] = math.sqrt(acc) if acc > 0.0 else math.nan
             else:
                 L[i, j] = acc / L[j, j]
+
+
+@njit(cache=True)
+def cholesky_solve(M, b, out):
+    """``out = M⁻¹ b`` for symmetric positive definite M (in place on a copy)."""
+    n = b.size
+    L = np.empty((n, n))
+    cholesky_into(M, L)
     y = np.empty(n)
     for i in range(n):
         acc = b[i]
