@@ -220,7 +220,6 @@ def _scenario_from_args(args: argparse.Namespace):
 
     from ofsmc.control.factory import STATE_FEEDBACK
     from ofsmc.scenarios import PAPER_NOISE, default_scenario, get_scenario, override
-    from ofsmc.sim import NoiseConfig
 
     name = args.controller or (get_scenario(args.scenario).controller.name if args.scenario
                                else "aofbsmc")
@@ -240,37 +239,29 @@ def _scenario_from_args(args: argparse.Namespace):
     else:
         scn = default_scenario(args.robot or "two_link_planar", args.controller or "aofbsmc",
                                velocity=args.velocity or "true", params=args.params)
+    # every option is a dotted setting applied through override(), so it is recorded in
+    # scn.fixed: the per-robot defaults never replace it, and build() refuses one that
+    # cannot apply (a setting is never dropped)
+    settings: list[tuple[str, object, str]] = []  # (path, value, how the user said it)
     if args.adaptation:
-        from ofsmc.control import AdaptationConfig
-
-        if not scn.controller.entry.adaptive:
-            raise ConfigError(f"--adaptation {args.adaptation}: {scn.controller.name} does not "
-                              "adapt; use asmc or aofbsmc")
-        scn = replace(scn, controller=replace(scn.controller, adaptation=replace(
-            scn.controller.adaptation or AdaptationConfig(), law=args.adaptation)))
+        entry = scn.controller.entry
+        if not entry.adaptive or entry.family == "smo":
+            why = ("adapts by its own law (28), not (16)" if entry.adaptive else
+                   "does not adapt")
+            raise ConfigError(f"--adaptation {args.adaptation}: {scn.controller.name} {why}; "
+                              "use asmc or aofbsmc")
+        settings.append(("controller.adaptation.law", args.adaptation, "--adaptation"))
     if args.reference:
-        scn = replace(scn, reference=replace(scn.reference, kind=args.reference))
-    if args.theta_hat:
-        from ofsmc.ident import parameters_pi, read_parameters
-        from ofsmc.scenarios.base import scenario_robot
-
-        model = scenario_robot(scn)
-        pi = parameters_pi(read_parameters(args.theta_hat), model)
-        theta = np.concatenate([model.parameterization.theta_of(pi),
-                                model.theta[model.parameterization.inertial_size:]])
-        scn = replace(scn, theta_hat_factor=None, theta_hat_guess=None,
-                      controller=replace(scn.controller, theta_hat=tuple(theta)))
-    sim = scn.sim
+        settings.append(("reference.kind", args.reference, "--reference"))
     for name in ("duration", "dt", "substeps", "seed", "path"):
         if getattr(args, name) is not None:
-            sim = replace(sim, **{name: getattr(args, name)})
-    noise = sim.noise
+            settings.append((f"sim.{name}", getattr(args, name), f"--{name}"))
     if args.noise is not None:
         text = args.noise.strip().lower()
         if text == "paper":
-            noise = PAPER_NOISE
+            sq, st = PAPER_NOISE.sigma_q, PAPER_NOISE.sigma_tau
         elif text == "none":
-            noise = NoiseConfig()
+            sq, st = 0.0, 0.0
         else:
             try:
                 sq, st = (float(x) for x in text.split(","))
@@ -279,22 +270,21 @@ def _scenario_from_args(args: argparse.Namespace):
                     f"--noise {args.noise!r}: expected 'paper', 'none' or SIGMA_Q,SIGMA_TAU "
                     "(e.g. 1e-3,0.5)"
                 ) from None
-            noise = NoiseConfig(sigma_q=sq, sigma_tau=st)
+        settings += [("sim.noise.sigma_q", sq, "--noise"), ("sim.noise.sigma_tau", st, "--noise")]
     if args.counts_per_rev is not None:
-        noise = replace(noise, counts_per_rev=args.counts_per_rev)
+        settings.append(("sim.noise.counts_per_rev", args.counts_per_rev, "--counts-per-rev"))
     if args.delay is not None:
-        noise = replace(noise, delay=args.delay)
-    scn = replace(scn, sim=replace(sim, noise=noise))
+        settings.append(("sim.noise.delay", args.delay, "--delay"))
     if args.plant is not None:
-        from ofsmc.sim import PlantConfig
-
-        scn = replace(scn, plant=replace(scn.plant, engine=args.plant.strip().lower())
-                      if isinstance(scn.plant, PlantConfig) else PlantConfig(args.plant))
+        settings.append(("plant.engine", args.plant.strip().lower(), "--plant"))
     model = {"lock": _lock_option(args.lock), "friction": args.friction or None,
              "armature": args.armature or None, "repair_inertia": args.repair_inertia or None}
-    model = {k: v for k, v in model.items() if v is not None}
-    if model:
-        scn = replace(scn, **model)
+    settings += [(k, v, "--" + k.replace("_", "-")) for k, v in model.items() if v is not None]
+    for path, value, flag in settings:
+        try:
+            scn = override(scn, path, value)
+        except ConfigError as err:
+            raise ConfigError(f"{flag}: {err}") from None
     for item in args.set:
         key, sep, value = item.partition("=")
         if not sep:
@@ -303,7 +293,31 @@ def _scenario_from_args(args: argparse.Namespace):
             scn = override(scn, key.strip(), value.strip())
         except ConfigError as err:
             raise ConfigError(f"--set {item.strip()}: {err}") from None
+    if args.theta_hat:  # last: on the model every other option describes
+        scn = _theta_hat_from_file(scn, args.theta_hat)
     return scn
+
+
+def _theta_hat_from_file(scn, path: str):
+    """``scn`` starting its controller from the parameters file ``path`` (``--theta-hat``):
+    the file's inertial parameters in the scenario's parameterization, and its identified
+    joint terms (friction, armature) where the scenario adapts them too."""
+    from dataclasses import replace
+
+    from ofsmc.ident import parameters_theta, read_parameters
+    from ofsmc.scenarios import override
+    from ofsmc.scenarios.base import scenario_robot
+
+    model = scenario_robot(scn)
+    theta = parameters_theta(read_parameters(path), model)
+    if scn.theta_hat_factor is not None and "theta_hat_factor" not in scn.fixed:
+        scn = replace(scn, theta_hat_factor=None)  # a named scenario's own start gives way
+    if scn.theta_hat_guess is not None and "theta_hat_guess" not in scn.fixed:
+        scn = replace(scn, theta_hat_guess=None)
+    try:
+        return override(scn, "controller.theta_hat", tuple(theta))
+    except ConfigError as err:
+        raise ConfigError(f"--theta-hat {path}: {err}") from None
 
 
 class ProgressBar:

@@ -492,6 +492,20 @@ def parameters_pi(data: dict, robot) -> FloatArray:
         [theta, np.zeros(base.parameterization.size - theta.size)]))
 
 
+def parameters_theta(data: dict, robot) -> FloatArray:
+    """``robot``'s θ from a parameters file: the inertial part from the file's π in
+    ``robot``'s parameterization, and each joint term (friction, armature) of ``robot`` that
+    the file identified; the others keep ``robot``'s values."""
+    par = robot.parameterization
+    theta = np.array(robot.theta, dtype=float)
+    theta[: par.inertial_size] = par.theta_of(parameters_pi(data, robot))
+    found = dict(zip(data.get("names") or [], data.get("theta") or [], strict=False))
+    for i in range(par.inertial_size, par.size):
+        if par.names[i] in found:
+            theta[i] = float(found[par.names[i]])
+    return theta
+
+
 def write_urdf(robot, pi: FloatArray, out: str | Path) -> Path:
     """A copy of ``robot``'s URDF with every moving body's ``<inertial>`` set from ``pi`` (the
     links Pinocchio merged into a body get zero mass, their share being in the body's).

@@ -27,7 +27,8 @@ from ofsmc.observers import (
 from ofsmc.reference import Reference
 
 __all__ = ["CONTROLLERS", "REGISTRY", "STATE_FEEDBACK", "VELOCITY_SOURCES", "ControllerEntry",
-           "ControllerSpec", "controller_entry", "make_controller", "make_velocity_source"]
+           "ControllerSpec", "controller_entry", "make_controller", "make_velocity_source",
+           "spec_settings"]
 
 VELOCITY_SOURCES = ("true", "difference", "levant", "linear")
 
@@ -164,6 +165,53 @@ class ControllerSpec:
                 and self.observer_model == "model":
             return f"{self.name}[model]"
         return self.name
+
+
+def spec_settings(spec: ControllerSpec) -> tuple[str, ...]:
+    """The fields of ``spec`` (dotted, below the spec) that :func:`make_controller` reads for
+    this controller: a setting outside them cannot change the controller, so a scenario that
+    names one is refused rather than run without it (:func:`ofsmc.scenarios.base.build`).
+
+    A group (``"gains"``) stands for all its fields; the adaptation's fields depend on its law
+    (the log-det law has no box; the gradient law has no ``log_det_gain``).
+    """
+    entry = controller_entry(spec.name)
+    out = ["name", "theta_hat", "tau_max"]
+
+    def velocity_source(kind: str) -> None:
+        out.append("velocity")
+        if kind == "levant":
+            out.append("levant")
+        elif kind == "linear":
+            out.append("observer")
+
+    if entry.family == "smo":
+        out += ["smo", "smo_k_feedback", "smo_lam", "smo_eta", "smo_switch", "smo_reconstruct"]
+        return tuple(out)
+    if entry.family == "model-based":
+        velocity_source(spec.velocity)
+        if spec.name == "ct" or spec.pd_kp is None or spec.pd_kd is None:
+            out.append("ct_omega")
+        if spec.name == "pd+":
+            out += ["pd_kp", "pd_kd"]
+        return tuple(out)
+    out.append("gains")
+    if entry.output_feedback:
+        out += ["observer", "observer_model"]
+        if spec.observer_model == "model":
+            out.append("theta_observer")
+    else:
+        velocity_source(spec.velocity)
+    if entry.adaptive:
+        a = spec.adaptation
+        out += ["adaptation.law", "adaptation.gamma"]
+        if a.law == "log-det":
+            out.append("adaptation.log_det_gain")
+        else:
+            out.append("adaptation.projection")
+            if a.projection:
+                out += ["adaptation.lower", "adaptation.upper", "adaptation.delta"]
+    return tuple(out)
 
 
 def make_velocity_source(kind: str, robot, dt: float, spec: ControllerSpec) -> Observer | None:

@@ -102,6 +102,9 @@ class Scenario:
             physical one (reported), instead of refusing the URDF.
         plant: the engine integrating the plant and the effects it adds
             (:class:`~ofsmc.sim.PlantConfig`: ``plant.engine=mujoco``, ``plant.damping=urdf``).
+        fixed: the dotted paths the user set (:func:`override` records them): the per-robot
+            defaults never replace them, and one that cannot apply to this scenario (a gain
+            the controller does not have, the period of a sine) is refused by :func:`build`.
     """
 
     name: str = "custom"
@@ -121,9 +124,14 @@ class Scenario:
     armature: bool = False
     repair_inertia: bool = False
     plant: PlantConfig = field(default_factory=PlantConfig)
+    fixed: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         from ofsmc.robot.params import PARAMETERIZATIONS
+
+        if isinstance(self.fixed, str) or not all(isinstance(x, str) for x in self.fixed):
+            raise ConfigError(f"fixed={self.fixed!r} must be a tuple of dotted field paths")
+        object.__setattr__(self, "fixed", tuple(self.fixed))
 
         for name in ("name", "robot", "params"):
             if not isinstance(getattr(self, name), str) or not getattr(self, name):
@@ -196,6 +204,8 @@ def lock_map(items) -> list[str] | dict[str, float]:
 def override(obj: Any, path: str, value: Any) -> Any:
     """A copy of the (nested, frozen) dataclass ``obj`` with the field at dotted ``path`` set.
 
+    On a :class:`Scenario` the path is recorded in its ``fixed`` fields: what the user sets
+    wins over the per-robot defaults, and is refused by :func:`build` if it cannot apply.
     A ``str`` value is parsed against the field's declared type (:func:`parse_field`), so
     ``sim.duration=abc`` or ``auto=maybe`` are refused with the field, the value and what was
     expected; the new object is validated by its own ``__post_init__``.
@@ -204,6 +214,15 @@ def override(obj: Any, path: str, value: Any) -> Any:
         ConfigError: the path names no field (the message lists the fields there), the value
             does not parse as the field's type, or it breaks the field's rule.
     """
+    if isinstance(obj, Scenario):
+        if path.partition(".")[0] == "fixed":
+            raise ConfigError("fixed is the record of what was set; set the fields themselves")
+        out = _override(obj, path, value)
+        return dataclasses.replace(out, fixed=tuple(dict.fromkeys((*obj.fixed, path))))
+    return _override(obj, path, value)
+
+
+def _override(obj: Any, path: str, value: Any) -> Any:
     head, _, rest = path.partition(".")
     if not dataclasses.is_dataclass(obj):
         raise ConfigError(f"cannot set {path!r}: {type(obj).__name__} has no fields")
@@ -212,7 +231,7 @@ def override(obj: Any, path: str, value: Any) -> Any:
         raise ConfigError(f"no field {head!r} in {type(obj).__name__}; expected one of "
                           f"{', '.join(names)}")
     if rest:
-        return dataclasses.replace(obj, **{head: override(getattr(obj, head), rest, value)})
+        return dataclasses.replace(obj, **{head: _override(getattr(obj, head), rest, value)})
     hint = typing.get_type_hints(type(obj))[head]
     if isinstance(value, str):
         value = parse_field(head, value, hint)
@@ -339,10 +358,67 @@ def scenario_robot(scn: Scenario):
     return robot
 
 
+#: the reference fields each kind reads (besides ``kind``)
+REFERENCE_FIELDS = {"square": ("amplitude", "offset", "period", "omega_n"),
+                    "sine": ("amplitude", "offset", "frequency"),
+                    "exciting": ("amplitude", "offset", "frequency"),
+                    "minjerk": ("amplitude", "offset", "move_time"),
+                    "excitation": ()}
+
+
+def _covers(path: str, settings) -> bool:
+    return any(path == s or path.startswith(s + ".") or s.startswith(path + ".")
+               for s in settings)
+
+
+def check_settings(scn: Scenario) -> None:
+    """Refuse every path in ``scn.fixed`` that cannot change this scenario's run.
+
+    Raises:
+        ConfigError: naming the setting and why it does not apply.
+    """
+    from ofsmc.control.factory import spec_settings
+
+    spec = scn.controller
+    for path in scn.fixed:
+        group, _, rest = path.partition(".")
+        if group == "controller" and rest:
+            settings = spec_settings(spec)
+            if not _covers(rest, settings):
+                a = spec.adaptation
+                if rest.startswith("adaptation.") and _covers("adaptation", settings):
+                    why = f"the {a.law} law" + (" without projection" if a.law == "gradient"
+                                                and not a.projection and rest != "adaptation."
+                                                "log_det_gain" else "") + " does not use it"
+                elif spec.entry.state_feedback and rest.split(".")[0] in ("levant", "observer"):
+                    why = f"{spec.name} with velocity={spec.velocity} does not use it"
+                else:
+                    why = f"{spec.label} does not use it"
+                raise ConfigError(f"{path} cannot apply: {why} (it reads "
+                                  f"{', '.join(settings)})")
+        elif group == "reference" and rest and rest != "kind":
+            kind = scn.reference.kind
+            used = tuple(dict.fromkeys(REFERENCE_FIELDS[kind] + (("omega_n",) if scn.auto
+                                                                 else ())))
+            if rest not in used:
+                raise ConfigError(f"{path} cannot apply to the {kind} reference (it reads "
+                                  f"{', '.join(used) or 'nothing: it is built on the robot'})")
+    if "controller.theta_hat" in scn.fixed and (scn.theta_hat_factor is not None
+                                                or scn.theta_hat_guess is not None):
+        other = "theta_hat_factor" if scn.theta_hat_factor is not None else "theta_hat_guess"
+        raise ConfigError(f"controller.theta_hat (--theta-hat) and {other} both set θ̂(0): "
+                          "give one")
+
+
 def build(scn: Scenario):
-    """Load the robots and build ``(plant, controller, sim_config)`` for a scenario."""
+    """Load the robots and build ``(plant, controller, sim_config)`` for a scenario.
+
+    Raises:
+        ConfigError: a setting the user fixed cannot apply (:func:`check_settings`).
+    """
     from ofsmc.scenarios.defaults import auto_spec
 
+    check_settings(scn)
     model = scenario_robot(scn)
     theta_true = model.theta if scn.theta_true is None else np.asarray(scn.theta_true, float)
     plant = model.with_theta(theta_true) if scn.theta_true is not None else model
@@ -350,7 +426,8 @@ def build(scn: Scenario):
         plant = plant.with_payload(scn.payload)
     spec, amplitude, offset = (scn.controller, 1.0, 0.0)
     if scn.auto:
-        spec, amplitude, offset = auto_spec(model, scn.controller, scn.reference)
+        keep = [p.partition(".")[2] for p in scn.fixed if p.startswith("controller.")]
+        spec, amplitude, offset = auto_spec(model, scn.controller, scn.reference, keep=keep)
     if scn.theta_hat_factor is not None:
         spec = dataclasses.replace(spec, theta_hat=tuple(scn.theta_hat_factor * theta_true))
     if scn.theta_hat_guess == "box":

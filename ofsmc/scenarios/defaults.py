@@ -30,7 +30,7 @@ import numpy as np
 
 from ofsmc.control import AdaptationConfig, ControllerSpec, SMCGains
 
-__all__ = ["auto_spec", "default_amplitude_offset"]
+__all__ = ["AUTO_FIELDS", "auto_spec", "default_amplitude_offset"]
 
 OMEGA_S = 12.5      # [rad/s] per unit of effective inertia
 SWITCH = 1.5        # [rad/s²] per unit of effective inertia
@@ -48,12 +48,37 @@ def default_amplitude_offset(robot, omega_n: float = 2.0) -> tuple[np.ndarray, n
     return amp, robot.posture()
 
 
-def auto_spec(robot, spec: ControllerSpec, ref_spec) -> tuple[ControllerSpec, np.ndarray,
-                                                               np.ndarray]:
+#: the controller fields (dotted, below the spec) that the per-robot defaults fill
+AUTO_FIELDS = ("gains.lam", "gains.k_feedback", "gains.k_switch", "gains.phi",
+               "adaptation.gamma", "adaptation.lower", "adaptation.upper", "adaptation.delta",
+               "smo_k_feedback")
+
+
+def _user_set(spec: ControllerSpec, path: str, keep) -> bool:
+    """Whether the user chose ``path`` of ``spec``: named in ``keep`` (itself or its group), or
+    different from the field's default (a spec built in Python with its own gains)."""
+    group, _, leaf = path.rpartition(".")
+    if path in keep or (group and group in keep):
+        return True
+    if not group:
+        default = ControllerSpec.__dataclass_fields__[leaf].default
+        return getattr(spec, leaf) != default
+    default = {"gains": SMCGains(), "adaptation": AdaptationConfig()}[group]
+    return getattr(getattr(spec, group), leaf) != getattr(default, leaf)
+
+
+def auto_spec(robot, spec: ControllerSpec, ref_spec, keep=()) -> tuple[ControllerSpec,
+                                                                       np.ndarray, np.ndarray]:
     """The controller spec with gains and adaptation scaled to ``robot``, and the default
-    reference amplitude and offset."""
+    reference amplitude and offset.
+
+    What the user set wins: a field of :data:`AUTO_FIELDS` named in ``keep`` (dotted paths
+    below the spec, e.g. ``"adaptation.gamma"`` or the group ``"gains"``), or one whose value
+    differs from its dataclass default, is kept as given; the others get the robot's values.
+    """
     import scipy.linalg
 
+    keep = frozenset(keep)
     amp, offset = default_amplitude_offset(robot, ref_spec.omega_n)
     m_eff = 1.0 / np.diag(np.linalg.inv(robot.mass_matrix(offset)))
     phi = 0.7
@@ -61,8 +86,8 @@ def auto_spec(robot, spec: ControllerSpec, ref_spec) -> tuple[ControllerSpec, np
     loop = max(float(scipy.linalg.eigh(gain, robot.mass_matrix(offset + s * amp),
                                        eigvals_only=True)[-1]) for s in (-1.0, -0.5, 0, 0.5, 1.0))
     loop_scale = min(1.0, MAX_LOOP / loop)
-    gains = SMCGains(lam=5.0, k_feedback=tuple(loop_scale * OMEGA_S * m_eff),
-                     k_switch=tuple(loop_scale * SWITCH * m_eff), phi=phi)
+    auto = {"gains.lam": 5.0, "gains.k_feedback": tuple(loop_scale * OMEGA_S * m_eff),
+            "gains.k_switch": tuple(loop_scale * SWITCH * m_eff), "gains.phi": phi}
     par = robot.parameterization
     theta = np.asarray(robot.theta[: par.inertial_size], dtype=float)
     if par.kind == "masses":
@@ -75,12 +100,20 @@ def auto_spec(robot, spec: ControllerSpec, ref_spec) -> tuple[ControllerSpec, np
     # joint terms (friction, armature): Γ = 1, in [0, max(3 x, 1)]
     extra = np.asarray(robot.theta[par.inertial_size:], dtype=float)
     top = np.maximum(3.0 * extra, 1.0)
-    adaptation = dataclasses.replace(  # the spec's law and projection choice are kept
-        spec.adaptation or AdaptationConfig(),
-        gamma=tuple(np.concatenate([gamma, np.ones(extra.size)])),
-        lower=tuple(np.concatenate([lower, np.zeros(extra.size)])),
-        upper=tuple(np.concatenate([upper, top])),
-        delta=tuple(np.concatenate([delta, 0.05 * top])))
-    smo_k = tuple(loop_scale * OMEGA_S * m_eff)
-    out = dataclasses.replace(spec, gains=gains, adaptation=adaptation, smo_k_feedback=smo_k)
+    auto.update({
+        "adaptation.gamma": tuple(np.concatenate([gamma, np.ones(extra.size)])),
+        "adaptation.lower": tuple(np.concatenate([lower, np.zeros(extra.size)])),
+        "adaptation.upper": tuple(np.concatenate([upper, top])),
+        "adaptation.delta": tuple(np.concatenate([delta, 0.05 * top])),
+        "smo_k_feedback": tuple(loop_scale * OMEGA_S * m_eff)})
+    chosen = {path: value for path, value in auto.items() if not _user_set(spec, path, keep)}
+    groups: dict[str, dict] = {"gains": {}, "adaptation": {}}
+    top_level = {}
+    for path, value in chosen.items():
+        group, _, leaf = path.rpartition(".")
+        (groups[group] if group else top_level)[leaf] = value
+    # the spec's law and projection choice are kept, and every field the user set
+    gains = dataclasses.replace(spec.gains, **groups["gains"])
+    adaptation = dataclasses.replace(spec.adaptation or AdaptationConfig(), **groups["adaptation"])
+    out = dataclasses.replace(spec, gains=gains, adaptation=adaptation, **top_level)
     return out, amp, offset
