@@ -53,6 +53,24 @@ def check_writable(path: str | Path, *, what: str = "output file") -> Path:
     return path
 
 
+def _remove_orphans(path: Path) -> None:
+    """Remove the temporary files an earlier write of ``path`` left when its process was
+    killed (SIGKILL, a power cut): their names carry the writer's pid, and that process is
+    gone."""
+    import glob
+
+    for tmp in path.parent.glob(f".{glob.escape(path.name)}.*.tmp"):
+        pid = tmp.name[len(path.name) + 2:].split(".", 1)[0]
+        if not pid.isdigit() or int(pid) == os.getpid():
+            continue
+        try:
+            os.kill(int(pid), 0)
+        except ProcessLookupError:
+            tmp.unlink(missing_ok=True)
+        except OSError:  # alive under another user: not ours to remove
+            continue
+
+
 def atomic_write(path: str | Path, write: Callable[[IO], None] | bytes | str, *,
                  binary: bool | None = None) -> Path:
     """Write ``path`` atomically.
@@ -64,14 +82,17 @@ def atomic_write(path: str | Path, write: Callable[[IO], None] | bytes | str, *,
             ``str``).
 
     Raises:
-        OutputError: the file cannot be written (the temporary file is removed).
+        OutputError: the file cannot be written (the temporary file is removed; one left
+            by a writer that was killed is removed by the next write of ``path``).
     """
     path = Path(path)
     if binary is None:
         binary = not isinstance(write, str)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        _remove_orphans(path)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.{os.getpid()}.", suffix=".tmp",
+                                   dir=path.parent)
     except OSError as err:
         raise OutputError(f"cannot write {path}: {err.strerror or err}") from None
     try:

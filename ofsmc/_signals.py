@@ -13,7 +13,7 @@ import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 
-__all__ = ["deferred_interrupts", "exit_code", "terminate_as_interrupt"]
+__all__ = ["deferred_interrupts", "exit_code", "raise_if_interrupted", "terminate_as_interrupt"]
 
 log = logging.getLogger(__name__)
 
@@ -64,6 +64,7 @@ def terminate_as_interrupt() -> Iterator[None]:
     finally:
         signal.signal(signal.SIGTERM, old_term)
         signal.signal(signal.SIGINT, old_int)
+        _raised_at.clear()  # raise_if_interrupted answers for this command only
 
 
 @contextmanager
@@ -88,6 +89,15 @@ def deferred_interrupts(what: str = "saving what was computed") -> Iterator[list
     finally:
         signal.signal(signal.SIGINT, old_int)
         signal.signal(signal.SIGTERM, old_term)
+
+
+def raise_if_interrupted(what: str = "starting") -> None:
+    """Raise ``KeyboardInterrupt`` if a signal has interrupted this command already: a library
+    that catches ``BaseException`` (trimesh's optional imports do) may have swallowed it, and
+    new work must not begin after a Ctrl-C. Outside :func:`terminate_as_interrupt` (ofsmc as
+    a library) nothing is recorded and this does nothing."""
+    if _raised_at:
+        raise KeyboardInterrupt(f"interrupted before {what}")
 
 
 def exit_code() -> int:

@@ -26,6 +26,8 @@ def as_vector(name: str, value: ArrayLike, size: int, *,
             shape.
         error: (default ``ShapeError``) non-finite entries.
     """
+    if np.iscomplexobj(value) or isinstance(value, str | bytes):
+        raise ShapeError(f"{name}: expected {size} real numbers but found {_describe(value)}")
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError) as err:
@@ -115,9 +117,24 @@ def as_gain_matrix(name: str, value: ArrayLike, size: int) -> FloatArray:
     return arr
 
 
+def as_numbers(name: str, value: Any) -> FloatArray:
+    """``value`` (a real number or a sequence of them) as a float array.
+
+    Raises:
+        ConfigError: text, a boolean, ``None``, complex or anything not numbers, naming the
+            field and the value.
+    """
+    items = value if isinstance(value, list | tuple | np.ndarray) else [value]
+    for x in np.ravel(np.asarray(items, dtype=object)):
+        if isinstance(x, bool | np.bool_) or not isinstance(x, int | float | np.integer |
+                                                              np.floating):
+            raise ConfigError(f"{name}={value!r} must be a real number (or one per joint)")
+    return np.asarray(value, dtype=float)
+
+
 def require_positive(name: str, value: Any) -> None:
-    """Raise ``ConfigError`` unless every entry of ``value`` is > 0."""
-    arr = np.asarray(value, dtype=float)
+    """Raise ``ConfigError`` unless ``value`` is real numbers, every entry finite and > 0."""
+    arr = as_numbers(name, value)
     if not np.all(arr > 0) or not np.all(np.isfinite(arr)):
         raise ConfigError(f"{name}={_fmt(value)} must be > 0")
 

@@ -5,13 +5,10 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import math
 import sys
 from collections.abc import Sequence
 
-import numpy as np
-
-from ofsmc._json import json_safe
-from ofsmc.control.factory import CONTROLLERS
 from ofsmc.errors import ConfigError, OfsmcError
 
 __all__ = ["get_argument_parser", "main"]
@@ -49,6 +46,8 @@ def _lock_option(text: str | None) -> tuple[str, ...] | None:
 
 
 def get_argument_parser() -> argparse.ArgumentParser:
+    from ofsmc.control.registry import CONTROLLERS
+
     parser = argparse.ArgumentParser(
         prog="ofsmc",
         description="Output-feedback adaptive sliding-mode control for URDF robot arms.",
@@ -320,17 +319,49 @@ def _theta_hat_from_file(scn, path: str):
         raise ConfigError(f"--theta-hat {path}: {err}") from None
 
 
+PROGRESS_MODES = ("bar", "lines", "none")
+
+
+def progress_mode() -> str:
+    """How progress is shown: ``OFSMC_PROGRESS`` = ``bar`` (tqdm), ``lines`` (a plain line on
+    stderr at the start and every second: logs, CI, a parent process waiting for the work to
+    begin) or ``none``; by default a bar on a terminal, else nothing.
+
+    Raises:
+        ConfigError: ``OFSMC_PROGRESS`` holds something else.
+    """
+    import os
+
+    mode = os.environ.get("OFSMC_PROGRESS", "").strip().lower()
+    if not mode:
+        return "bar" if sys.stderr.isatty() else "none"
+    if mode not in PROGRESS_MODES:
+        raise ConfigError(f"OFSMC_PROGRESS={mode!r}: expected one of {', '.join(PROGRESS_MODES)}")
+    return mode
+
+
 class ProgressBar:
-    """A progress bar on stderr (tqdm), shown only when stderr is a terminal; called as
-    ``bar(done, total)``. ``unit`` names what is counted; ``scale`` turns counts into it."""
+    """Progress on stderr (:func:`progress_mode`), called as ``bar(done, total)``. ``unit``
+    names what is counted; ``scale`` turns counts into it."""
 
     def __init__(self, label: str, *, unit: str = "s", scale: float = 1.0) -> None:
         self.label, self.unit, self.scale = label, unit, scale
-        self.enabled = sys.stderr.isatty()
+        self.mode = progress_mode()
+        self.enabled = self.mode != "none"
         self._bar = None
+        self._last = -math.inf
 
     def __call__(self, done: int, total: int, *_: object) -> None:
         if not self.enabled or total == 0:
+            return
+        if self.mode == "lines":
+            import time
+
+            now = time.monotonic()
+            if now - self._last >= 1.0 or done >= total:
+                self._last = now
+                print(f"ofsmc: {self.label} {done * self.scale:.6g}/{total * self.scale:.6g} "
+                      f"{self.unit}", file=sys.stderr, flush=True)
             return
         if self._bar is None:
             from tqdm import tqdm
@@ -385,6 +416,8 @@ def cmd_run(args: argparse.Namespace) -> int:
                         "path": result.meta.get("path"),
                         "plant": result.meta.get("plant"),
                         "design_warnings": result.meta.get("design", {}).get("warnings", [])})
+        from ofsmc._json import json_safe
+
         print(json.dumps(json_safe(payload)))
     else:
         _print_metrics(scn, result, metrics)
@@ -423,9 +456,16 @@ def cmd_paper(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         from ofsmc._signals import exit_code
 
-        kept = "" if args.no_results else f"; the runs so far are in {args.out}/runs/"
-        print(f"ofsmc: paper interrupted after {len(done)} of {len(CLAIM_RUNS)} runs: no "
-              f"figures or claims written (they need every run whole){kept}", file=sys.stderr)
+        if len(done) == len(CLAIM_RUNS):
+            kept = "" if args.no_results else f"; all {len(done)} runs are saved in " \
+                f"{args.out}/runs/ (ofsmc replay draws any of them)"
+            print(f"ofsmc: paper interrupted while drawing the figures: claims not written"
+                  f"{kept}", file=sys.stderr)
+        else:
+            kept = "" if args.no_results else f"; the runs so far are in {args.out}/runs/"
+            print(f"ofsmc: paper interrupted after {len(done)} of {len(CLAIM_RUNS)} runs: no "
+                  f"figures or claims written (they need every run whole){kept}",
+                  file=sys.stderr)
         return exit_code()
     print(f"\nclaims ({args.out}/claims.json, claims.md):")
     for c in out["claims"]:
@@ -457,13 +497,28 @@ def cmd_replay(args: argparse.Namespace) -> int:
     return 0
 
 
+def _names(name: str, text: str) -> list[str]:
+    """A comma-separated list of ``--name``: at least one item, none twice (a row each)."""
+    items = [x.strip() for x in text.split(",")]
+    if not items or not all(items):
+        raise ConfigError(f"--{name} {text!r}: expected comma-separated names, none empty")
+    twice = sorted({x for x in items if items.count(x) > 1})
+    if twice:
+        raise ConfigError(f"--{name} {text!r}: {', '.join(twice)} given twice (each would "
+                          "run the same rows again)")
+    return items
+
+
 def _floats(name: str, text: str, rule) -> list[float]:
+    items = _names(name, text)
     try:
-        values = [float(x) for x in text.split(",") if x.strip()]
+        values = [float(x) for x in items]
     except ValueError:
         raise ConfigError(f"--{name} {text!r}: expected comma-separated numbers") from None
-    if not values or not all(rule(v) and np.isfinite(v) for v in values):
+    if not all(rule(v) and math.isfinite(v) for v in values):
         raise ConfigError(f"--{name} {text!r}: every value must be {rule.__doc__}")
+    if len(set(values)) < len(values):
+        raise ConfigError(f"--{name} {text!r}: a value is given twice")
     return values
 
 
@@ -499,6 +554,11 @@ def cmd_identify(args: argparse.Namespace) -> int:
 
         meta = load_result(first).meta
         robot_name = (meta.get("scenario") or {}).get("robot") or meta.get("robot_source")
+        if meta.get("robot_origin") == "path":  # the URDF the run was made with, not the
+            # one the current folder holds under that name (its kinematics are checked too)
+            made_with = Path(str(meta.get("robot_source")))
+            robot_name = str(made_with if made_with.is_file()
+                             else first.resolve().parent / made_with.name)
         if lock is None and meta.get("locked") is not None:
             lock = tuple(f"{k}={v}" for k, v in meta["locked"].items())
     from ofsmc.scenarios.base import lock_map
@@ -514,6 +574,8 @@ def cmd_identify(args: argparse.Namespace) -> int:
     if args.urdf:
         report["urdf"] = str(write_urdf(robot, ident.pi, args.urdf))
     if args.json:
+        from ofsmc._json import json_safe
+
         print(json.dumps(json_safe(report)))
         return 0
     kind = "physically consistent full" if ident.consistent else ident.params
@@ -521,6 +583,9 @@ def cmd_identify(args: argparse.Namespace) -> int:
           f"{len(args.files)} file(s); stacked regressor condition number "
           f"{ident.condition_number:.3g}")
     print("residual RMS per joint [N·m]: " + "  ".join(f"{x:.3g}" for x in ident.residual_rms))
+    print(f"{ident.effective_samples:.0f} independent samples at the {args.cutoff:g} Hz cutoff; "
+          "the position noise reaching q̈ explains at most "
+          f"{max(ident.noise_share, default=0.0):.1%} of a joint's torque")
     if ident.nonphysical_bodies:
         print("the unconstrained full solution leaves non-physical: "
               + ", ".join(ident.nonphysical_bodies))
@@ -541,8 +606,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
     from ofsmc.bench import RowCache, format_table, make_rows, parse_controller, run_rows
 
-    robots = [r.strip() for r in args.robots.split(",") if r.strip()]
-    controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
+    robots = _names("robots", args.robots)
+    controllers = _names("controllers", args.controllers)
     if args.velocity:
         from ofsmc.control.factory import STATE_FEEDBACK
 
@@ -559,8 +624,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
                      lock=_lock_option(args.lock), friction=args.friction,
                      armature=args.armature, repair_inertia=args.repair_inertia,
                      path=args.path or "auto",
-                     plants=tuple(x.strip().lower() for x in (args.plants or "pinocchio")
-                                  .split(",") if x.strip()))
+                     plants=tuple(x.lower() for x in _names("plants",
+                                                            args.plants or "pinocchio")))
     if args.scheduler:
         from ofsmc.bench.executors import check_address
 
@@ -647,8 +712,8 @@ def _print_metrics(scn, result, m: dict) -> None:
           f"plant: {engine})")
 
 
-def _finite_list(arr: np.ndarray) -> list[float | None]:
-    return [float(x) if np.isfinite(x) else None for x in arr]
+def _finite_list(arr) -> list[float | None]:
+    return [float(x) if math.isfinite(x) else None for x in arr]
 
 
 class _StderrHandler(logging.Handler):
@@ -661,19 +726,39 @@ class _StderrHandler(logging.Handler):
             self.handleError(record)
 
 
+def _preload() -> None:
+    """Import the libraries a command loads robots and kernels with, an interrupt deferred
+    until they are in: trimesh (under yourdfpy) wraps its optional imports in ``except
+    BaseException``, so a Ctrl-C landing there would be swallowed and the command run on (or
+    fail later on a half-imported module)."""
+    from ofsmc._signals import deferred_interrupts
+
+    with deferred_interrupts("loading the libraries") as received:
+        import pinocchio  # noqa: F401
+        import yourdfpy  # noqa: F401
+
+        import ofsmc.scenarios  # noqa: F401
+    if received:
+        raise KeyboardInterrupt("interrupted while loading")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = get_argument_parser()
-    args = parser.parse_args(argv)
-    root = logging.getLogger("ofsmc")
-    if not root.handlers:  # the application, not the library, decides where messages go
-        handler = _StderrHandler()
-        handler.setFormatter(logging.Formatter("ofsmc: %(message)s"))
-        root.addHandler(handler)
-        root.setLevel(logging.WARNING)
     from ofsmc._signals import exit_code, terminate_as_interrupt
 
     try:
+        # the handlers first: a signal at any moment of the start (imports included) stops
+        # the command with 128 + the signal, never a traceback or a run that goes on
         with terminate_as_interrupt():
+            parser = get_argument_parser()
+            args = parser.parse_args(argv)
+            root = logging.getLogger("ofsmc")
+            if not root.handlers:  # the application, not the library, decides where
+                handler = _StderrHandler()  # messages go
+                handler.setFormatter(logging.Formatter("ofsmc: %(message)s"))
+                root.addHandler(handler)
+                root.setLevel(logging.WARNING)
+            if args.command not in ("robots", "controllers"):
+                _preload()
             return int(args.func(args))
     except OfsmcError as err:
         print(f"ofsmc: error: {err}", file=sys.stderr)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 __all__ = [
     "ConfigError",
+    "IdentificationError",
     "MeasurementError",
     "OfsmcError",
     "OutputError",
@@ -46,3 +47,8 @@ class RobotModelError(OfsmcError, ValueError):
 
 class ResultFileError(OfsmcError, ValueError):
     """A result file is missing, truncated or not an ofsmc result."""
+
+
+class IdentificationError(OfsmcError, ValueError):
+    """The data cannot identify what was asked (wrong robot, too few samples, not excited,
+    outliers, a log that diverged) or a parameters file is not of this robot."""

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import os
+import re
+from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("MPLBACKEND", "Agg")
@@ -47,3 +49,39 @@ def random_state(robot: ofsmc.Robot, rng: np.random.Generator):
     q = robot.random_configuration(rng)
     v, vr, ar = rng.standard_normal((3, robot.nv))
     return q, v, vr, ar
+
+
+def cli(argv, capsys) -> tuple[int, str, str]:
+    """``ofsmc ARGV`` in this process: (exit code, stdout, stderr)."""
+    from ofsmc.cli import main
+
+    code = main(argv)
+    cap = capsys.readouterr()
+    return code, cap.out, cap.err
+
+
+def assert_one_line_error(err: str, pattern: str) -> None:
+    assert "Traceback" not in err
+    lines = [ln for ln in err.strip().splitlines() if ln.strip()]
+    assert len(lines) == 1, err
+    assert re.search(pattern, lines[0]), lines[0]
+
+
+def inverse_dynamics_csv(robot, path: Path, seconds: float = 20.0, reference=None) -> Path:
+    """Noise-free data: q along a smooth reference, τ = RNEA(q, q̇, q̈) at the samples."""
+    import pinocchio as pin
+
+    from ofsmc.reference import SumOfSines
+    from ofsmc.scenarios.defaults import default_amplitude_offset
+
+    amp, off = default_amplitude_offset(robot)
+    ref = reference or SumOfSines(robot.nv, amplitude=amp, offset=off, frequency=0.25)
+    t = np.arange(round(seconds / 1e-3)) * 1e-3
+    Q, V, A = ref.sample(t)
+    T = np.array([pin.rnea(robot.model, robot.data, robot.configuration(Q[k]), V[k], A[k])
+                  for k in range(t.size)])
+    header = ",".join(["t", *(f"q_{j}" for j in robot.joint_names),
+                       *(f"tau_{j}" for j in robot.joint_names)])
+    np.savetxt(path, np.column_stack([t, Q, T]), delimiter=",", fmt="%.17g", header=header,
+               comments="")
+    return path

@@ -19,13 +19,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import BUILTIN, get_robot
+from conftest import BUILTIN, assert_one_line_error, cli, get_robot
 
 import ofsmc
 from ofsmc.bench import RowCache, make_rows, run_rows
 from ofsmc.bench.executors import check_address
-from ofsmc.cli import main
-from ofsmc.control import ControllerSpec, make_controller
+from ofsmc.control import ControllerSpec, SMCGains, make_controller
 from ofsmc.errors import (
     ConfigError,
     MeasurementError,
@@ -36,7 +35,8 @@ from ofsmc.errors import (
 )
 from ofsmc.observers import BackwardDifference, LevantDifferentiator, LinearObserver
 from ofsmc.reference import FilteredSquareWave
-from ofsmc.sim import Result, SimConfig, load_result, simulate
+from ofsmc.scenarios import build as _build
+from ofsmc.sim import NoiseConfig, Result, SimConfig, load_result, simulate
 
 URDF_DIR = Path(__file__).resolve().parents[1] / "models" / "urdf"
 TWO_LINK = (URDF_DIR / "two_link_planar.urdf").read_text()
@@ -62,19 +62,6 @@ def feed(ctl, samples):
         v = np.zeros(2) if ctl.needs_velocity else None
         out.append(ctl.step(t, q, v))
     return out
-
-
-def cli(argv, capsys) -> tuple[int, str, str]:
-    code = main(argv)
-    cap = capsys.readouterr()
-    return code, cap.out, cap.err
-
-
-def assert_one_line_error(err: str, pattern: str) -> None:
-    assert "Traceback" not in err
-    lines = [ln for ln in err.strip().splitlines() if ln.strip()]
-    assert len(lines) == 1, err
-    assert re.search(pattern, lines[0]), lines[0]
 
 
 # ------------------------------------------------------------------ 1. non-finite measurement
@@ -211,7 +198,10 @@ def warm_kernels(tmp_path_factory) -> None:
 
 
 def _spawn(args: list[str], cwd: Path) -> subprocess.Popen:
-    env = dict(os.environ, OPENBLAS_NUM_THREADS="1", PYTHONUNBUFFERED="1")
+    """``ofsmc ARGS`` in its own session, progress as plain lines on stderr (the events the
+    tests wait for)."""
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1", PYTHONUNBUFFERED="1",
+               OFSMC_PROGRESS="lines")
     return subprocess.Popen([sys.executable, "-m", "ofsmc", *args], cwd=cwd, env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)
@@ -224,9 +214,34 @@ def _wait_for_file(path: Path, timeout: float = 60.0) -> None:
         time.sleep(0.1)
 
 
-def _started(proc: subprocess.Popen, seconds: float = 4.0) -> None:
-    time.sleep(seconds)
-    assert proc.poll() is None, proc.communicate()
+def _wait_for_line(proc: subprocess.Popen, pattern: str, *, stream: str = "stderr",
+                   timeout: float = 300.0) -> list[str]:
+    """Read the child's ``stream`` until a line matches ``pattern`` (an event: the work has
+    begun), with a generous deadline for a loaded machine; the lines read so far."""
+    import selectors
+
+    pipe = getattr(proc, stream)
+    sel = selectors.DefaultSelector()
+    sel.register(pipe, selectors.EVENT_READ)
+    seen: list[str] = []
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        if not sel.select(timeout=1.0):
+            assert proc.poll() is None, (seen, proc.communicate())
+            continue
+        line = pipe.readline()
+        if not line:
+            assert proc.poll() is None, (seen, proc.communicate())
+            continue
+        seen.append(line)
+        if re.search(pattern, line):
+            return seen
+    raise AssertionError(f"no line matching {pattern!r} within {timeout} s: {seen}")
+
+
+def _started(proc: subprocess.Popen) -> None:
+    """Wait until the child's simulation (or sweep) reports its first progress."""
+    _wait_for_line(proc, r"^ofsmc: \S+ [-+.\de]+/[-+.\de]+ \w+$")
 
 
 @pytest.mark.parametrize(("signals", "code"), [((signal.SIGINT,), 130),
@@ -245,6 +260,36 @@ def test_interrupted_run_is_saved_as_interrupted(signals, code, tmp_path: Path, 
     res = load_result(out)
     assert res.status == "interrupted" and 0 < res.t_end < 2000
     assert res.signals["q"].shape[0] == res.t.size and "V" in res.signals
+
+
+@pytest.mark.parametrize(("sig", "delay"), [(signal.SIGINT, 0.3), (signal.SIGTERM, 0.7),
+                                            (signal.SIGINT, 1.2), (signal.SIGTERM, 2.0)])
+def test_a_signal_at_any_moment_of_the_start_stops_the_run(sig, delay, tmp_path: Path):
+    """During the imports (trimesh swallows a KeyboardInterrupt in its own), the robot's load
+    or the kernels' — whatever the moment, the command stops with 128 + the signal and no
+    traceback, and never runs on to completion."""
+    proc = _spawn(["run", "--duration", "2000", "--out", str(tmp_path / "r.npz")], tmp_path)
+    time.sleep(delay)
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 128 + int(sig), err
+    assert "Traceback" not in err and "TypeError" not in err
+
+
+def test_paper_interrupted_while_drawing_keeps_every_run(tmp_path: Path, monkeypatch, capsys):
+    import ofsmc.viz.paper_figures as pf
+
+    def stop(*args, **kwargs):
+        raise KeyboardInterrupt("SIGINT")
+
+    monkeypatch.setattr(pf, "tracking_figure", stop)
+    code, _, err = cli(["paper", "--out", str(tmp_path), "--duration", "0.05"], capsys)
+    assert code == 130
+    assert "interrupted while drawing the figures: claims not written; all 17 runs" in err
+    from ofsmc.scenarios.claims import CLAIM_RUNS
+
+    saved = sorted(p.stem for p in (tmp_path / "runs").glob("*.npz"))
+    assert saved == sorted(CLAIM_RUNS) and not (tmp_path / "claims.json").exists()
 
 
 def test_bench_interrupted_in_one_worker_caches_no_truncated_row(tmp_path: Path, warm_kernels):
@@ -275,8 +320,12 @@ def test_no_worker_outlives_a_killed_bench(tmp_path: Path, warm_kernels):
     proc = _spawn(["bench", "--robots", "two_link_planar", "--controllers", "asmc,smc",
                    "--noise", "0", "--duration", "2000", "--workers", "2", "--cache", "none"],
                   tmp_path)
-    _started(proc, 6.0)
+    _started(proc)
+    deadline = time.time() + 300
     workers = _descendants(proc.pid)
+    while len(workers) < 2 and time.time() < deadline:  # the pool forks after the start
+        time.sleep(0.1)
+        workers = _descendants(proc.pid)
     assert len(workers) >= 2, "the pool's workers did not start"
     proc.kill()
     proc.communicate(timeout=30)
@@ -290,15 +339,20 @@ def test_no_worker_outlives_a_killed_bench(tmp_path: Path, warm_kernels):
 
 
 def test_paper_interrupted_writes_no_claims(tmp_path: Path, warm_kernels):
+    """Signalled after its first run finished: that run is saved whole, the one it was in (if
+    its loop had begun) as interrupted, and no figure or claim is drawn from a truncated
+    run."""
     proc = _spawn(["paper", "--out", str(tmp_path / "paper")], tmp_path)
-    _started(proc)
+    line = _wait_for_line(proc, r"^\[ ?1/\d+\] ", stream="stdout")[-1]
+    first = re.match(r"\[\s*1/\d+\]\s+(\S+)", line).group(1)
     proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=60)
+    _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
     assert "no figures or claims written" in err and "Traceback" not in err
     assert not (tmp_path / "paper" / "claims.json").exists()
-    statuses = [load_result(r).status for r in (tmp_path / "paper" / "runs").glob("*.npz")]
-    assert statuses.count("interrupted") == 1
+    runs = {r.stem: load_result(r).status for r in (tmp_path / "paper" / "runs").glob("*.npz")}
+    assert runs[first] == "ok" and list(runs.values()).count("interrupted") <= 1, runs
+    assert set(runs.values()) <= {"ok", "interrupted"}
 
 
 def test_interrupted_rows_are_never_cached(tmp_path: Path, monkeypatch):
@@ -342,6 +396,24 @@ def test_read_only_folder(tmp_path: Path, capsys):  # pragma: no cover - CI runs
     code, _, err = cli(["run", "--out", str(ro / "x.npz")], capsys)
     assert code == 2
     assert_one_line_error(err, "cannot be written")
+
+
+def test_a_write_killed_midway_leaves_no_tmp_after_the_next(tmp_path: Path):
+    """SIGKILL cannot be caught: the writer's temporary file stays until the next write of the
+    same file removes it (its name carries the dead writer's pid)."""
+    target = tmp_path / "r.npz"
+    code = ("import sys, time; from ofsmc._files import atomic_write\n"
+            "def slow(fh):\n    fh.write(b'x'); print('writing', flush=True); time.sleep(600)\n"
+            f"atomic_write({str(target)!r}, slow)")
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    assert proc.stdout.readline().strip() == "writing"
+    assert len(list(tmp_path.glob(".r.npz.*.tmp"))) == 1
+    proc.kill()
+    proc.wait(timeout=30)
+    from ofsmc._files import atomic_write
+
+    atomic_write(target, b"done")
+    assert target.read_bytes() == b"done" and list(tmp_path.glob("*.tmp")) == []
 
 
 def test_result_files_get_the_umask_mode_and_no_tmp_is_left(tmp_path: Path):
@@ -576,7 +648,29 @@ def test_invalid_cache_files_are_run_again(content, tmp_path: Path, caplog):
         table = run_rows(rows, cache=cache)
     assert "the row runs again" in caplog.text
     assert table[0]["status"] == "ok" and table[0]["t_end"] == pytest.approx(0.05)
-    assert json.loads((tmp_path / f"{rows[0].key()}.json").read_text())["status"] == "ok"
+    assert json.loads((tmp_path / f"{rows[0].key()}.json").read_text())["row"]["status"] == "ok"
+
+
+def test_a_hand_edited_cache_row_is_no_result(tmp_path: Path, caplog):
+    rows = make_rows(["two_link_planar"], ["smc"], duration=0.05)
+    cache = RowCache(tmp_path)
+    first = run_rows(rows, cache=cache)[0]
+    path = tmp_path / f"{rows[0].key()}.json"
+    stored = json.loads(path.read_text())
+    stored["row"]["rms_error"] = 1e-9  # a better number, typed in
+    path.write_text(json.dumps(stored))
+    with caplog.at_level("WARNING", logger="ofsmc"):
+        again = run_rows(rows, cache=cache)[0]
+    assert "does not match its digest" in caplog.text
+    assert again["rms_error"] == first["rms_error"] != 1e-9
+
+
+def test_a_cache_folder_below_a_file_is_one_line(tmp_path: Path, capsys):
+    (tmp_path / "f").write_text("x")
+    code, _, err = cli(["bench", "--robots", "two_link_planar", "--controllers", "smc",
+                        "--duration", "0.05", "--cache", str(tmp_path / "f" / "c")], capsys)
+    assert code == 2
+    assert_one_line_error(err, "cannot make the cache folder")
 
 
 # ------------------------------------------------------------------ 11. Dask
@@ -759,3 +853,93 @@ def test_a_double_tap_interrupts_once() -> None:
             os.kill(os.getpid(), signal.SIGTERM)
             time.sleep(0.05)
     assert exit_code() == 143
+
+
+# ----------------------------------------------------------- 14. every surface tells the truth
+
+def test_the_excitation_follows_an_edited_urdf(tmp_path: Path):
+    from ofsmc.scenarios import default_scenario, override
+
+    path = _urdf(tmp_path, TWO_LINK)
+    scn = override(override(default_scenario(str(path), "aofbsmc"), "reference.kind",
+                            "excitation"), "sim.duration", 0.01)
+    _, first, _ = _build(scn)
+    path.write_text(TWO_LINK.replace('velocity="20"', 'velocity="2"'))
+    _, edited, _ = _build(scn)
+    t = np.linspace(0.0, 10.0, 2001)
+    v = edited.reference.sample(t)[1]
+    assert np.abs(v).max() <= 2.0 * (1 + 1e-6) < np.abs(first.reference.sample(t)[1]).max()
+
+
+@pytest.mark.parametrize("name", ["panda", "ur5"])
+def test_the_exciting_reference_keeps_half_the_velocity_limit(name):
+    from ofsmc.scenarios import default_scenario, override
+
+    scn = override(override(default_scenario(name, "aofbsmc"), "reference.kind", "exciting"),
+                   "sim.duration", 0.01)
+    plant, ctl, _ = _build(scn)
+    v = ctl.reference.sample(np.linspace(0.0, 60.0, 60001))[1]
+    assert np.all(np.abs(v).max(axis=0) <= 0.5 * plant.velocity_limit)
+
+
+@pytest.mark.parametrize("argv,pattern", [
+    (["--plants", "mujoco,mujoco"], "--plants 'mujoco,mujoco': mujoco given twice"),
+    (["--plants", ","], "--plants ',': expected comma-separated names, none empty"),
+    (["--robots", ""], "--robots '': expected comma-separated names"),
+    (["--controllers", "smc,smc"], "smc given twice"),
+    (["--noise", "0,0"], "--noise '0,0': 0 given twice"),
+])
+def test_bench_lists_are_not_empty_nor_repeated(argv, pattern, capsys):
+    code, _, err = cli(["bench", "--cache", "none", "--duration", "0.05", *argv], capsys)
+    assert code == 2
+    assert_one_line_error(err, re.escape(pattern))
+
+
+def test_step_mode_is_checked_and_a_change_ends_the_run():
+    ctl = controller("asmc")
+    with pytest.raises(ConfigError, match="step_mode='fast' is unknown"):
+        ctl.step_mode = "fast"
+    ctl.reset(np.zeros(2))
+    ctl.step(0.0, np.zeros(2), np.zeros(2))
+    ctl.step_mode = "pinocchio"
+    with pytest.raises(ConfigError, match=r"call reset\(q0\)"):
+        ctl.step(0.001, np.zeros(2), np.zeros(2))
+    ctl.reset(np.zeros(2))
+    assert np.all(np.isfinite(ctl.step(0.0, np.zeros(2), np.zeros(2))))
+
+
+def test_complex_measurements_are_refused():
+    ctl = controller("asmc")
+    ctl.reset(np.zeros(2))
+    with pytest.raises(ShapeError, match="expected 2 real numbers"):
+        ctl.step(0.0, np.array([0.1 + 0.5j, 0.0]), np.zeros(2))
+    assert np.all(np.isfinite(ctl.step(0.0, np.zeros(2), np.zeros(2))))
+
+
+@pytest.mark.parametrize("make,match", [
+    (lambda: ofsmc.load_robot("ur5", lock={"elbow_joint": float("nan")}),
+     "lock 'elbow_joint'=nan: a locked joint's position must be a finite number"),
+    (lambda: SimConfig(dt="0.001"), r"dt='0.001' must be a real number"),
+    (lambda: SimConfig(duration="abc"), r"duration='abc' must be a real number"),
+    (lambda: NoiseConfig(delay=float("nan")), "delay=nan must be a whole number"),
+    (lambda: NoiseConfig(sigma_q="x"), "sigma_q='x' must be a real number"),
+    (lambda: SMCGains(lam="5"), r"lam='5' must be a real number"),
+])
+def test_values_of_the_wrong_kind_are_config_errors(make, match):
+    with pytest.raises(ConfigError, match=match):
+        make()
+
+
+def test_an_observer_that_cannot_be_discretized_is_one_line(tmp_path: Path, capsys):
+    code, _, err = cli(["run", "--set", "controller.observer.epsilon=1e-300", "--duration",
+                        "0.01", "--out", str(tmp_path / "r.npz")], capsys)
+    assert code == 2
+    assert_one_line_error(err, "the observer cannot be discretized at dt=0.001 s")
+
+
+def test_simulate_many_says_what_a_run_must_be():
+    from ofsmc.sim import simulate_many
+
+    robot = get_robot("two_link_planar", "masses")
+    with pytest.raises(ConfigError, match=r"run 0 is tuple of 2; expected a tuple \(plant_robot"):
+        simulate_many([(robot, controller("asmc"))])

@@ -7,11 +7,11 @@ import dataclasses
 import json
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 import pytest
+from conftest import inverse_dynamics_csv
 
 import ofsmc
 from ofsmc.ident import (
@@ -25,21 +25,6 @@ from ofsmc.ident import (
 from ofsmc.reference import SumOfSines
 from ofsmc.scenarios import PAPER_NOISE, default_scenario, run_scenario
 from ofsmc.scenarios.defaults import default_amplitude_offset
-
-
-def inverse_dynamics_csv(robot, path: Path, seconds: float = 20.0, reference=None) -> Path:
-    """Noise-free data: q along a smooth reference, τ = RNEA(q, q̇, q̈) at the samples."""
-    amp, off = default_amplitude_offset(robot)
-    ref = reference or SumOfSines(robot.nv, amplitude=amp, offset=off, frequency=0.25)
-    t = np.arange(round(seconds / 1e-3)) * 1e-3
-    Q, V, A = ref.sample(t)
-    T = np.array([pin.rnea(robot.model, robot.data, robot.configuration(Q[k]), V[k], A[k])
-                  for k in range(t.size)])
-    header = ",".join(["t", *(f"q_{j}" for j in robot.joint_names),
-                       *(f"tau_{j}" for j in robot.joint_names)])
-    np.savetxt(path, np.column_stack([t, Q, T]), delimiter=",", fmt="%.17g", header=header,
-               comments="")
-    return path
 
 
 @pytest.mark.parametrize("name", ["two_link_planar", "three_link_planar_vertical", "ur5",

@@ -70,12 +70,75 @@ def test_a_different_reading_is_refused_naming_the_joint(monkeypatch) -> None:
         i = text.index('<joint name="wrist_2_joint"')
         j = text.index("</joint>", i)
         block = text[i:j]
-        return text[:i] + block.replace('<axis xyz="0 0 1"/>', '<axis xyz="0 1 0"/>') + text[j:]
+        return text[:i] + block.replace('<axis xyz="0 0 1"', '<axis xyz="0 1 0"') + text[j:]
 
     monkeypatch.setattr(mp, "_strip", tilted)
     with pytest.raises(PlantMismatchError, match=r"the first joint that differs is "
                                                  r"'wrist_2_joint': world axis"):
         mujoco_plant(get_robot("ur5", "full"))
+
+
+ONE_LINK = """<?xml version="1.0"?>
+<robot name="one">
+  <link name="base"/>
+  <link name="l1">
+    <!-- <visual><geometry><box size="1 1 1"/></geometry> -->
+    <inertial>
+      <origin xyz="0.5 0.1 0" rpy="0.3 0.2 0.1"/>
+      <mass value="2"/>
+      <inertia ixx="0.1" ixy="0.01" ixz="0.02" iyy="0.2" iyz="0.03" izz="0.25"/>
+    </inertial>
+    <visual><geometry><box size="0.1 0.1 0.1"/></geometry></visual>
+  </link>
+  <joint name="j1" type="revolute">
+    <parent link="base"/><child link="l1"/>
+    <origin xyz="0 0 0" rpy="0 0 0"/><axis xyz="AXIS"/>
+    <limit effort="100" velocity="10" lower="-3" upper="3"/>
+    <dynamics damping="0.8" friction="0.3"/>
+  </joint>
+</robot>
+"""
+
+
+@pytest.mark.parametrize("axis", ["0 0 1", "0 1 0"])
+def test_mujoco_reads_a_rotated_inertial_a_vanishing_bias_and_a_commented_visual(axis, tmp_path):
+    """One joint (the mismatch report's 1-DoF case), an <inertial rpy> with a full tensor, an
+    axis along gravity (the bias is rounding noise) and a commented-out <visual> before a real
+    one: MuJoCo's M and bias are Pinocchio's."""
+    path = tmp_path / "one.urdf"
+    path.write_text(ONE_LINK.replace("AXIS", axis))
+    robot = ofsmc.load_robot(str(path), params="full")
+    plant = mujoco_plant(robot)
+    assert plant.agreement["mass_matrix"] < 1e-13 and plant.agreement["bias"] < 1e-13
+
+
+def test_a_mismatch_on_a_one_joint_robot_is_reported(tmp_path, monkeypatch) -> None:
+    from ofsmc.sim import mujoco_plant as mp
+
+    path = tmp_path / "one.urdf"
+    path.write_text(ONE_LINK.replace("AXIS", "0 1 0"))
+    strip = mp._strip
+    monkeypatch.setattr(mp, "_strip", lambda text: strip(text).replace('"0 1 0"', '"1 0 0"'))
+    with pytest.raises(PlantMismatchError, match="the first joint that differs is 'j1'"):
+        mujoco_plant(ofsmc.load_robot(str(path), params="full"))
+
+
+def test_the_robots_joint_friction_acts_on_the_mujoco_plant(tmp_path) -> None:
+    """Loaded with friction=True, both plants apply the URDF's F_v q̇ + F_c tanh(q̇/0.01):
+    the same motion on either engine (without it they part by a lot), and the result says
+    what acted."""
+    path = tmp_path / "one.urdf"
+    path.write_text(ONE_LINK.replace("AXIS", "0 1 0"))
+    robot = ofsmc.load_robot(str(path), params="full", friction=True)
+    pin_q = _open_loop(Plant(robot), robot)
+    mj = mujoco_plant(robot)
+    np.testing.assert_allclose(_open_loop(mj, robot), pin_q, atol=1e-9)
+    free = ofsmc.load_robot(str(path), params="full")
+    assert np.abs(_open_loop(mujoco_plant(free), free) - pin_q).max() > 1e-2
+    assert mj.describe()["effects"]["damping"] == [0.8]
+    assert mj.describe()["effects"]["coulomb"] == [0.3]
+    with pytest.raises(ConfigError, match="would both act on the MuJoCo plant"):
+        mujoco_plant(robot, damping="urdf")
 
 
 def _open_loop(plant, robot, seconds=1.0):
@@ -141,7 +204,9 @@ def test_adapting_the_friction_columns_recovers_from_damping() -> None:
         return float(np.max(res.metrics()["rms_error_after"]))
 
     damped = PlantConfig(engine="mujoco", damping="urdf")
-    known, unmodelled, adapted = rms(PlantConfig()), rms(damped), rms(damped, columns=True)
+    # with the friction columns (friction=True) the plant applies the URDF's friction itself
+    known, unmodelled = rms(PlantConfig()), rms(damped)
+    adapted = rms(PlantConfig(engine="mujoco"), columns=True)
     assert unmodelled > 2 * known
     assert adapted < 0.5 * unmodelled
 

@@ -32,7 +32,13 @@ class RowCache:
     def __init__(self, folder: str | Path | None) -> None:
         self.folder = None if folder is None else Path(folder)
         if self.folder is not None:
-            self.folder.mkdir(parents=True, exist_ok=True)
+            try:
+                self.folder.mkdir(parents=True, exist_ok=True)
+            except OSError as err:
+                from ofsmc.errors import OutputError
+
+                raise OutputError(f"--cache {self.folder}: cannot make the cache folder "
+                                  f"({err.strerror or err}); give a folder, or 'none'") from None
 
     def _path(self, row: BenchRow) -> Path | None:
         return None if self.folder is None else self.folder / f"{row.key()}.json"
@@ -44,11 +50,19 @@ class RowCache:
         if path is None or not path.is_file():
             return None
         try:
-            value = json.loads(path.read_text())
+            stored = json.loads(path.read_text())
         except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
             log.warning("ignoring an unreadable cache file %s (%s); the row runs again", path, err)
             return None
-        problem = _row_problem(row, value)
+        value = stored.get("row") if isinstance(stored, dict) else None
+        if not isinstance(stored, dict) or stored.get("format") != CACHE_FORMAT:
+            problem = "not a row this ofsmc cached (no 'format': 'ofsmc-bench-row')"
+        elif stored.get("key") != row.key():
+            problem = "it is the cache of another row"
+        elif stored.get("sha256") != _digest(value):
+            problem = "its content does not match its digest (edited by hand or damaged)"
+        else:
+            problem = _row_problem(row, value)
         if problem:
             log.warning("ignoring the cache file %s: %s; the row runs again", path, problem)
             return None
@@ -58,7 +72,19 @@ class RowCache:
         path = self._path(row)
         if path is None:
             return
-        atomic_write(path, json.dumps(value))
+        atomic_write(path, json.dumps({"format": CACHE_FORMAT, "key": row.key(),
+                                       "sha256": _digest(value), "row": value}))
+
+
+#: a cache file: the row, its key and the digest of its content (a hand-edited row is no
+#: result: it is refused and runs again)
+CACHE_FORMAT = "ofsmc-bench-row"
+
+
+def _digest(value: Any) -> str:
+    import hashlib
+
+    return hashlib.sha256(json.dumps(value, sort_keys=True).encode()).hexdigest()
 
 
 #: what every cached row must hold
@@ -133,7 +159,8 @@ def run_rows(rows: Sequence[BenchRow], *, executor: str = "local", workers: int 
     Args:
         executor: ``local`` (``workers`` processes; 1 runs in this process) or ``dask``
             (a LocalCluster of ``workers`` processes, or the cluster at ``scheduler``).
-        progress: called as ``progress(done, total, row_result)`` after each row.
+        progress: called as ``progress(done, total, row_result)`` once as the sweep begins
+            (``row_result`` empty; ``done`` counts the cached rows) and after each row.
         connect_timeout: seconds to wait for the Dask scheduler at ``scheduler``.
     """
     if executor not in EXECUTORS:
@@ -151,7 +178,7 @@ def run_rows(rows: Sequence[BenchRow], *, executor: str = "local", workers: int 
         else:
             todo.append(i)
     total, done = len(rows), len(results)
-    if progress is not None and done:
+    if progress is not None:  # the sweep begins (with the cached rows done)
         progress(done, total, {})
 
     def finish(i: int, value: dict[str, Any]) -> None:

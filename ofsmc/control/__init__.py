@@ -1,29 +1,33 @@
 """Controllers of the paper (SMC, ASMC, their output-feedback forms, SMO-ASMC) and baselines,
 built from shared pieces (sliding surface, projection, adaptation, saturation)."""
 
-from ofsmc.control.base import Controller
-from ofsmc.control.computed_torque import ComputedTorqueController
-from ofsmc.control.design import DesignReport, DesignWarning, design_check
-from ofsmc.control.factory import (
-    CONTROLLERS,
-    REGISTRY,
-    STATE_FEEDBACK,
-    VELOCITY_SOURCES,
-    ControllerEntry,
-    ControllerSpec,
-    controller_entry,
-    make_controller,
-    make_velocity_source,
-)
-from ofsmc.control.shared import (
-    GradientAdaptation,
-    SmoothProjection,
-    TorqueLimit,
-    sat,
-    sliding_variables,
-)
-from ofsmc.control.smc import AdaptationConfig, SlidingModeController, SMCGains
-from ofsmc.control.smo_asmc import SMOAdaptiveController
+from ofsmc._lazy import lazy_attributes
+
+__getattr__, __dir__ = lazy_attributes(__name__, {
+    "Controller": "ofsmc.control.base",
+    "ComputedTorqueController": "ofsmc.control.computed_torque",
+    "DesignReport": "ofsmc.control.design",
+    "DesignWarning": "ofsmc.control.design",
+    "design_check": "ofsmc.control.design",
+    "CONTROLLERS": "ofsmc.control.registry",
+    "REGISTRY": "ofsmc.control.registry",
+    "STATE_FEEDBACK": "ofsmc.control.registry",
+    "VELOCITY_SOURCES": "ofsmc.control.registry",
+    "ControllerEntry": "ofsmc.control.registry",
+    "controller_entry": "ofsmc.control.registry",
+    "ControllerSpec": "ofsmc.control.factory",
+    "make_controller": "ofsmc.control.factory",
+    "make_velocity_source": "ofsmc.control.factory",
+    "GradientAdaptation": "ofsmc.control.shared",
+    "SmoothProjection": "ofsmc.control.shared",
+    "TorqueLimit": "ofsmc.control.shared",
+    "sat": "ofsmc.control.shared",
+    "sliding_variables": "ofsmc.control.shared",
+    "AdaptationConfig": "ofsmc.control.smc",
+    "SlidingModeController": "ofsmc.control.smc",
+    "SMCGains": "ofsmc.control.smc",
+    "SMOAdaptiveController": "ofsmc.control.smo_asmc",
+})
 
 __all__ = [
     "CONTROLLERS",

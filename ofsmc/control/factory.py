@@ -11,6 +11,14 @@ import numpy as np
 from ofsmc._validation import FloatArray
 from ofsmc.control.base import Controller
 from ofsmc.control.computed_torque import ComputedTorqueController
+from ofsmc.control.registry import (
+    CONTROLLERS,
+    REGISTRY,
+    STATE_FEEDBACK,
+    VELOCITY_SOURCES,
+    ControllerEntry,
+    controller_entry,
+)
 from ofsmc.control.smc import AdaptationConfig, SlidingModeController, SMCGains
 from ofsmc.control.smo_asmc import SMOAdaptiveController
 from ofsmc.errors import ConfigError
@@ -29,74 +37,6 @@ from ofsmc.reference import Reference
 __all__ = ["CONTROLLERS", "REGISTRY", "STATE_FEEDBACK", "VELOCITY_SOURCES", "ControllerEntry",
            "ControllerSpec", "controller_entry", "make_controller", "make_velocity_source",
            "spec_settings"]
-
-VELOCITY_SOURCES = ("true", "difference", "levant", "linear")
-
-
-@dataclass(frozen=True)
-class ControllerEntry:
-    """One controller as the registry declares it.
-
-    Attributes:
-        name: the CLI name.
-        equations: the paper's equation numbers (or the baseline's name).
-        description: one line.
-        family: ``sliding-mode`` (design check applies), ``smo`` or ``model-based``.
-        adaptive: whether θ̂ adapts (the benchmark's mismatch starts it at f · θ).
-        output_feedback: whether it needs only positions (its own observer).
-        velocity_sources: what ``--velocity`` may choose (empty: it estimates its own).
-        paths: simulation paths that run it (``compiled``: the fused loop).
-    """
-
-    name: str
-    equations: str
-    description: str
-    family: str
-    adaptive: bool
-    output_feedback: bool
-    velocity_sources: tuple[str, ...]
-    paths: tuple[str, ...]
-
-    @property
-    def state_feedback(self) -> bool:
-        return bool(self.velocity_sources)
-
-
-_SF, _BOTH = VELOCITY_SOURCES, ("pinocchio", "compiled")
-#: every controller ofsmc builds, declared once
-REGISTRY: dict[str, ControllerEntry] = {e.name: e for e in (
-    ControllerEntry("smc", "(3)", "sliding-mode control, fixed model", "sliding-mode", False,
-                    False, _SF, _BOTH),
-    ControllerEntry("ofbsmc", "(8), (9)", "output-feedback SMC with the linear observer",
-                    "sliding-mode", False, True, (), _BOTH),
-    ControllerEntry("asmc", "(15)–(17)", "adaptive SMC with smooth projection", "sliding-mode",
-                    True, False, _SF, _BOTH),
-    ControllerEntry("aofbsmc", "(21)–(22), (9)", "adaptive output-feedback SMC",
-                    "sliding-mode", True, True, (), _BOTH),
-    ControllerEntry("smo-asmc", "(27)–(28)", "adaptive control on the sliding-mode observer",
-                    "smo", True, True, (), ("pinocchio",)),
-    ControllerEntry("ct", "computed torque", "computed torque (feedback linearization)",
-                    "model-based", False, False, _SF, _BOTH),
-    ControllerEntry("pd+", "PD+", "PD+ (model feedforward and PD feedback)", "model-based",
-                    False, False, _SF, _BOTH),
-)}
-CONTROLLERS = tuple(REGISTRY)
-STATE_FEEDBACK = tuple(n for n, e in REGISTRY.items() if e.state_feedback)
-
-
-def controller_entry(name: str) -> ControllerEntry:
-    """The registry's entry for ``name``.
-
-    Raises:
-        ConfigError: an unknown name (the message lists the known ones).
-    """
-    try:
-        return REGISTRY[name]
-    except KeyError:
-        raise ConfigError(
-            f"controller {name!r} is unknown; expected one of {', '.join(CONTROLLERS)}"
-        ) from None
-
 
 @dataclass(frozen=True)
 class ControllerSpec:

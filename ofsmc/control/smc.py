@@ -192,8 +192,25 @@ class SlidingModeController(Controller):
     #:
     #: The compiled step keeps θ̂ and the observer's state in its own buffers; :attr:`theta_hat`,
     #: :attr:`signals` and :attr:`observer` read them.
-    step_mode: str = "compiled"
     STEP_MODES = ("compiled", "kernels", "pinocchio")
+
+    @property
+    def step_mode(self) -> str:
+        return self.__dict__.get("_step_mode", "compiled")
+
+    @step_mode.setter
+    def step_mode(self, value: str) -> None:
+        """Checked at once; a change after :meth:`reset` ends the run in progress (its state
+        lives in the old mode's buffers): the next :meth:`step` asks for ``reset`` again."""
+        if value not in self.STEP_MODES:
+            raise ConfigError(f"step_mode={value!r} is unknown; expected one of "
+                              f"{', '.join(self.STEP_MODES)}")
+        if value != self.step_mode and "_t0" in self.__dict__:
+            theta = self.theta_hat  # read from the old mode's buffers before they go
+            del self.__dict__["_t0"]
+            self.__dict__.pop("_rt", None)
+            self.__dict__["_theta_hat"] = theta
+        self.__dict__["_step_mode"] = value
 
     def reset(self, q0: FloatArray, v0: FloatArray | None = None, t0: float = 0.0) -> None:
         self.__dict__.pop("_rt", None)

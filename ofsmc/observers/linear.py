@@ -59,8 +59,9 @@ class LinearObserverConfig:
 
     def continuous_matrices(self, nv: int) -> tuple[FloatArray, FloatArray, FloatArray]:
         """``(A, B, F)`` of the per-joint-interleaved state ``[ê1_1, ê2_1, ê1_2, ...]``."""
-        h1 = broadcast_vector("H1", self.H1, nv) / self.epsilon
-        h2 = broadcast_vector("H2", self.H2, nv) / self.epsilon**2
+        with np.errstate(over="ignore", divide="ignore"):  # ε so small it overflows: inf,
+            h1 = broadcast_vector("H1", self.H1, nv) / self.epsilon  # refused by discretize
+            h2 = broadcast_vector("H2", self.H2, nv) / self.epsilon**2
         A = np.zeros((2 * nv, 2 * nv))
         B = np.zeros((2 * nv, nv))
         F = np.zeros((2 * nv, nv))
@@ -72,12 +73,29 @@ class LinearObserverConfig:
 
 
 def discretize(A: FloatArray, B: FloatArray, dt: float) -> tuple[FloatArray, FloatArray]:
-    """Exact zero-order-hold discretization: ``expm([[A, B], [0, 0]] dt)``."""
+    """Exact zero-order-hold discretization: ``expm([[A, B], [0, 0]] dt)``.
+
+    Raises:
+        ConfigError: the matrix exponential is not finite (gains so large, e.g. ε = 1e-300,
+            that ``A dt`` overflows).
+    """
     n, m = B.shape
     big = np.zeros((n + m, n + m))
     big[:n, :n] = A
     big[:n, n:] = B
-    e = scipy.linalg.expm(big * dt)
+    e = None
+    with np.errstate(all="ignore"):
+        if np.all(np.isfinite(big * dt)):
+            try:
+                e = scipy.linalg.expm(big * dt)
+            except (np.linalg.LinAlgError, ValueError, OverflowError):
+                e = None
+    if e is None or not np.all(np.isfinite(e)):
+        raise ConfigError(
+            f"the observer cannot be discretized at dt={dt:g} s: its gains times dt reach "
+            f"{np.max(np.abs(big)) * dt:.3g} and the matrix exponential overflows; raise "
+            "epsilon or lower H1, H2 (its natural frequency √H2/ε must stay well below "
+            "1e100 rad/s)")
     return e[:n, :n], e[:n, n:]
 
 

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import io
 import logging
+import math
+import numbers
 import re
 from collections.abc import Iterable, Mapping
 from pathlib import Path
@@ -15,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from ofsmc.errors import RobotLoadError, RobotModelError
+from ofsmc.errors import ConfigError, RobotLoadError, RobotModelError
 from ofsmc.robot.model import Robot, check_physical, repair_inertias, set_inertial_parameters
 from ofsmc.robot.sources import RobotSource, resolve_source
 
@@ -276,6 +278,11 @@ def _lock_positions(
     if lock is None:
         names = list(src.lock)
     elif isinstance(lock, Mapping):  # a value None: the default posture of that joint
+        for k, v in lock.items():
+            if v is not None and (isinstance(v, bool) or not isinstance(v, numbers.Real)
+                                  or not math.isfinite(v)):
+                raise ConfigError(f"lock {k!r}={v!r}: a locked joint's position must be a "
+                                  "finite number [rad or m] (or None for its default posture)")
         given = {str(k): float(v) for k, v in lock.items() if v is not None}
         names = [str(k) for k in lock]
     elif isinstance(lock, str):

@@ -31,6 +31,17 @@ _F64 = np.dtype(np.float64)
 _MODEL_FIELD = {"viscous": "damping", "coulomb": "friction", "armature": "armature"}
 
 
+def same_kinematics(signature, robot) -> bool:
+    """Whether a recorded :meth:`Robot.kinematic_signature` is ``robot``'s (to 1e-9 m and
+    1e-9 in each rotation entry: the same URDF numbers, loaded anywhere)."""
+    mine = np.asarray(robot.kinematic_signature())
+    try:
+        theirs = np.asarray(signature, dtype=float)
+    except (TypeError, ValueError):
+        return False
+    return theirs.shape == mine.shape and bool(np.allclose(theirs, mine, rtol=1e-9, atol=1e-9))
+
+
 def inertial_parameters(model: pin.Model) -> FloatArray:
     """Stack ``Inertia.toDynamicParameters()`` of every moving body: shape ``(10 N,)``."""
     return np.concatenate(
@@ -491,6 +502,21 @@ class Robot:
 
     # ----------------------------------------------------------------------------------------
     # other parameters
+
+    def kinematic_signature(self) -> list[float]:
+        """The robot's kinematics as numbers: every joint's placement (translation and
+        rotation) in the world at two fixed configurations (0 and 0.5 on every joint). Two
+        robots with the same signature move alike, whatever their inertias: result and
+        parameters files carry it, so a log or parameters of ``ur3`` are not taken for
+        ``ur5``'s although their joints share names (:func:`same_kinematics`)."""
+        data = pin.Data(self.model)
+        out: list[float] = []
+        for x in (0.0, 0.5):
+            pin.forwardKinematics(self.model, data, self.configuration(np.full(self.nv, x)))
+            for i in range(1, self.model.njoints):
+                m = data.oMi[i]
+                out += [*m.translation.tolist(), *m.rotation.ravel().tolist()]
+        return out
 
     def with_theta(self, theta: ArrayLike, *, check: bool = True) -> Robot:
         """The same robot with its inertias set from ``π = π0 + P θ``.

@@ -437,6 +437,12 @@ def build(scn: Scenario):
     if scn.reference.kind == "excitation":
         reference = _excitation(model)
     else:
+        if scn.reference.kind == "exciting" and scn.reference.amplitude is None:
+            # the per-robot amplitude keeps the sum of sines at half the velocity limit too
+            # (the square wave's rule; its sines can peak together)
+            vmax = np.where(np.isfinite(model.velocity_limit), model.velocity_limit, np.inf)
+            amplitude = np.minimum(amplitude, 0.5 * vmax / SumOfSines.speed_per_amplitude(
+                model.nv, scn.reference.frequency))
         reference = scn.reference.build(model.nv, amplitude, offset)
     # the controller's model carries the structure; θ̂ comes from the spec (default: the URDF's)
     controller = make_controller(spec, model, reference, scn.sim.dt)
@@ -447,10 +453,15 @@ _EXCITATIONS: dict[tuple, Any] = {}
 
 
 def _excitation(model):
-    """The robot's optimized excitation trajectory, computed once per process (~1–2 s)."""
+    """The robot's optimized excitation trajectory, computed once per process (~1–2 s) for
+    each robot as it is now: keyed on what the trajectory depends on (the limits, the locks,
+    the kinematics and the parameterization's θ), so an edited URDF gets a new one."""
     from ofsmc.ident import excitation_trajectory
 
-    key = (str(model.source.urdf), repr(sorted(model.locked.items())))
+    key = (str(model.source.urdf), repr(sorted(model.locked.items())),
+           tuple(np.concatenate([model.position_lower, model.position_upper,
+                                 model.velocity_limit, model.effort_limit,
+                                 model.kinematic_signature(), model.theta]).tolist()))
     if key not in _EXCITATIONS:
         ex = excitation_trajectory(model)
         log.info("%s: excitation trajectory, condition number %.3g (random start %.3g)",

@@ -16,9 +16,13 @@ __all__ = ["run_paper_scenarios"]
 
 
 def run_paper_scenarios(*, duration: float | None = None,
-                        report: Callable[[str, Any, float], None] | None = None
-                        ) -> dict[str, Any]:
-    """Results of every scenario the figures and claims need (``duration`` shortens them)."""
+                        report: Callable[[str, Any, float], None] | None = None,
+                        keep: Callable[[str, Any], None] | None = None) -> dict[str, Any]:
+    """Results of every scenario the figures and claims need (``duration`` shortens them).
+    ``keep(name, result)`` is called as each run ends, an interrupt deferred until it returns
+    (so a run that finished is saved whatever moment a Ctrl-C comes)."""
+    from ofsmc._signals import deferred_interrupts
+
     runs = {}
     for name in CLAIM_RUNS:
         scn = PAPER_SCENARIOS[name]
@@ -26,6 +30,9 @@ def run_paper_scenarios(*, duration: float | None = None,
             scn = replace(scn, sim=replace(scn.sim, duration=min(duration, scn.sim.duration)))
         t0 = time.perf_counter()
         runs[name] = run_scenario(scn)
+        if keep is not None:
+            with deferred_interrupts(f"saving {name}"):
+                keep(name, runs[name])
         if report is not None:
             report(name, runs[name], time.perf_counter() - t0)
         if runs[name].status == "interrupted":  # the rest would not be the paper's runs

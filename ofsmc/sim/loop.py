@@ -235,6 +235,12 @@ def simulate_many(runs: list[tuple], *, progress: Callable[[int, int], None] | N
     those :func:`simulate` gives each run alone (the same arithmetic, sample by sample).
     ``progress(k, n)`` follows the compiled batch. An interrupt marks every unfinished run
     ``interrupted`` (logs kept)."""
+    for k, run in enumerate(runs):
+        if not isinstance(run, tuple | list) or len(run) not in (4, 5):
+            raise ConfigError(f"simulate_many: run {k} is {type(run).__name__}"
+                              + (f" of {len(run)}" if isinstance(run, tuple | list) else "")
+                              + "; expected a tuple (plant_robot, controller, config, meta"
+                              "[, plant])")
     preps = [_prepare(run[0], run[1], run[2] or SimConfig(), run[3],
                       run[4] if len(run) > 4 else None) for run in runs]
     outcomes: list = [None] * len(preps)
@@ -279,6 +285,9 @@ class _Prepared:
 
 def _prepare(plant_robot, controller: Controller, cfg: SimConfig, meta: dict | None,
              plant_config=None) -> _Prepared:
+    from ofsmc._signals import raise_if_interrupted
+
+    raise_if_interrupted("the simulation")  # a Ctrl-C swallowed by a library stops here
     nv = plant_robot.nv
     if controller.robot.nv != nv:
         raise ShapeError(f"controller has {controller.robot.nv} joints, plant has {nv}")
@@ -367,6 +376,7 @@ def _finish(prep: _Prepared, status: str, message: str, k_done: int, wall: float
             "robot_origin": plant_robot.source.origin,
             "locked": plant_robot.locked,
             "joint_names": list(plant_robot.joint_names),
+            "kinematics": plant_robot.kinematic_signature(),
             "params": plant_robot.parameterization.kind,
             "theta_true": plant_robot.theta.tolist(),
             "controller": controller.name,

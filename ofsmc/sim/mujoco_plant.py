@@ -17,7 +17,6 @@ over the sample (zero-order hold, as for the Pinocchio plant).
 
 from __future__ import annotations
 
-import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -26,6 +25,7 @@ import numpy as np
 
 from ofsmc._validation import FloatArray
 from ofsmc.errors import ConfigError, OfsmcError
+from ofsmc.robot.params import COULOMB_VELOCITY
 
 __all__ = ["ENGINES", "MujocoPlant", "PlantConfig", "PlantMismatchError", "mujoco_version"]
 
@@ -144,13 +144,38 @@ def as_plant_config(plant) -> PlantConfig:
     raise ConfigError(f"plant={plant!r}: expected 'pinocchio', 'mujoco' or a PlantConfig")
 
 
+def joint_friction(robot) -> tuple[FloatArray, FloatArray]:
+    """``(F_v, F_c)`` per joint that a plant applies for ``robot``: its ``<dynamics>`` (or
+    ``with_theta``'s) values when it was loaded with the friction terms, else zeros (as the
+    Pinocchio plant, :class:`~ofsmc.sim.Plant`)."""
+    terms = robot.parameterization.joint_terms
+    on = "viscous" in terms or "coulomb" in terms
+    viscous = np.asarray(robot.model.damping, dtype=float).copy()
+    coulomb = np.asarray(robot.model.friction, dtype=float).copy()
+    if not on:
+        return np.zeros(robot.nv), np.zeros(robot.nv)
+    return viscous, coulomb
+
+
 def _strip(text: str) -> str:
-    text = re.sub(r"<visual\b.*?</visual>|<collision\b.*?</collision>|<visual\b[^>]*/>|"
-                  r"<collision\b[^>]*/>", "", text, flags=re.S)
-    text = re.sub(r"<mujoco\b.*?</mujoco>", "", text, flags=re.S)
-    extra = ('<mujoco><compiler discardvisual="true" fusestatic="false" '
-             'balanceinertia="false" inertiafromgeom="false"/></mujoco>')
-    return re.sub(r"</robot>\s*$", extra + "</robot>", text.rstrip())
+    """The URDF as MuJoCo reads it here: comments, visuals, collisions and any ``<mujoco>``
+    block removed (by the XML tree, not by pattern: a commented-out ``<visual>`` is a
+    comment), our compiler options added."""
+    import xml.etree.ElementTree as ET
+
+    try:
+        root = ET.fromstring(text.encode())
+    except ET.ParseError as err:
+        raise PlantMismatchError(f"MuJoCo's reading: the URDF is not well-formed XML ({err})"
+                                 ) from None
+    for parent in list(root.iter()):
+        for child in list(parent):
+            if child.tag in ("visual", "collision", "mujoco"):
+                parent.remove(child)
+    ET.SubElement(root, "mujoco").append(ET.Element("compiler", {
+        "discardvisual": "true", "fusestatic": "false", "balanceinertia": "false",
+        "inertiafromgeom": "false"}))
+    return ET.tostring(root, encoding="unicode")
 
 
 class MujocoPlant:
@@ -175,7 +200,10 @@ class MujocoPlant:
         self.nv = robot.nv
         self.config = config
         self.dt, self.substeps = float(dt), int(substeps)
-        spec = mujoco.MjSpec.from_string(_strip(Path(robot.source.urdf).read_text()))
+        try:
+            spec = mujoco.MjSpec.from_string(_strip(Path(robot.source.urdf).read_text()))
+        except ValueError as err:
+            raise PlantMismatchError(f"MuJoCo cannot read {robot.source.urdf}: {err}") from None
         self._weld_locked(spec)
         self.inertia_floored = self._set_inertias(spec)
         spec.option.gravity = np.asarray(robot.model.gravity.linear, dtype=float)
@@ -202,7 +230,21 @@ class MujocoPlant:
         self.model, self.data = model, mujoco.MjData(model)
         self.agreement = self._check()
         fx = config.effects(robot)
+        # the robot's own joint friction (loaded with friction=True: the controller's θ has
+        # it), as the Pinocchio plant applies it: F_v q̇ as MuJoCo's damping (a passive force
+        # of every RK4 stage, like the Pinocchio plant's), F_c tanh(q̇/0.01) by the passive
+        # callback (MuJoCo's frictionloss is another law)
+        viscous, coulomb = joint_friction(robot)
+        if (np.any(viscous) or np.any(coulomb)) and (np.any(fx["damping"])
+                                                     or np.any(fx["frictionloss"])):
+            raise ConfigError(
+                "the robot's joint friction (--friction) and plant.damping/plant.frictionloss "
+                "would both act on the MuJoCo plant: give one (--friction applies the URDF's "
+                "<dynamics> as the Pinocchio plant does)")
+        fx["damping"] = fx["damping"] + viscous
+        fx["coulomb"] = coulomb
         self.effects = fx
+        self._coulomb = coulomb if np.any(coulomb) else None
         for k, d in enumerate(self._dadr):
             model.dof_damping[d] = fx["damping"][k]
             model.dof_armature[d] = arm0[k] + fx["armature"][k]
@@ -263,6 +305,9 @@ class MujocoPlant:
                     floored.append(body.name)
                 body.mass = float(inertia.mass)
                 body.ipos = np.asarray(inertia.lever, dtype=float)
+                # Pinocchio's rotational inertia is about the COM in the body's frame: no
+                # rotated principal frame (the URDF's <inertial rpy> is in `rot` already)
+                body.iquat = [1.0, 0.0, 0.0, 0.0]
                 body.fullinertia = [rot[0, 0], rot[1, 1], rot[2, 2], rot[0, 1], rot[0, 2],
                                     rot[1, 2]]
             else:
@@ -294,7 +339,11 @@ class MujocoPlant:
             b_pin = pin.rnea(robot.model, robot.data, robot.configuration(q), v,
                              np.zeros(self.nv))
             em = np.linalg.norm(m_mj - m_pin) / np.linalg.norm(m_pin)
-            eb = np.linalg.norm(b_mj - b_pin) / max(np.linalg.norm(b_pin), 1e-12)
+            # relative to the bias, or (where it nearly vanishes: an axis along gravity, a
+            # state near rest) to what its terms are made of, ‖M‖ (1 + ‖q̇‖²) — rounding
+            # noise of a vanishing bias is no mismatch
+            scale = max(np.linalg.norm(b_pin), np.linalg.norm(m_pin) * (1.0 + v @ v))
+            eb = np.linalg.norm(b_mj - b_pin) / scale
             if em > AGREEMENT or eb > AGREEMENT:
                 raise PlantMismatchError(
                     f"{robot.name}: MuJoCo's reading of {robot.source.urdf} differs from "
@@ -318,7 +367,8 @@ class MujocoPlant:
         jac = pin.getJointJacobian  # world frame, columns of the joints' motion
         for name in robot.joint_names:
             jid = pm.getJointId(name)
-            col = jac(pm, pd, jid, pin.ReferenceFrame.WORLD)[:, pm.joints[jid].idx_v]
+            full = np.asarray(jac(pm, pd, jid, pin.ReferenceFrame.WORLD)).reshape(6, -1)
+            col = full[:, pm.joints[jid].idx_v]  # (a 1-DoF model's 6×1 comes back flat)
             ang, lin = col[3:], col[:3]
             axis_pin = ang if np.linalg.norm(ang) > 0.5 else lin
             mj = model.joint(name).id
@@ -355,8 +405,23 @@ class MujocoPlant:
         data, model, step = self.data, self.model, self._mj.mj_step
         self._set_state(q, v)
         data.qfrc_applied[self._dadr] = tau
-        for _ in range(substeps):
-            step(model, data)
+        if self._coulomb is None:
+            for _ in range(substeps):
+                step(model, data)
+        else:
+            mujoco = self._mj
+            dadr, fc = self._dadr, self._coulomb
+
+            def coulomb(m, d) -> None:  # every stage: − F_c tanh(q̇ / 0.01)
+                d.qfrc_passive[dadr] -= fc * np.tanh(d.qvel[dadr] / COULOMB_VELOCITY)
+
+            previous = mujoco.get_mjcb_passive()
+            mujoco.set_mjcb_passive(coulomb)
+            try:
+                for _ in range(substeps):
+                    step(model, data)
+            finally:
+                mujoco.set_mjcb_passive(previous)
         return data.qpos[self._qadr].copy(), data.qvel[self._dadr].copy()
 
     def describe(self) -> dict[str, Any]:

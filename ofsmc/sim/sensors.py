@@ -7,6 +7,7 @@ made before the loop, so a seed gives bit-identical runs.
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass
 
@@ -35,13 +36,18 @@ class NoiseConfig:
     delay: int = 0
 
     def __post_init__(self) -> None:
+        from ofsmc._validation import as_numbers
+
         for name in ("sigma_q", "sigma_tau"):
-            if np.any(np.asarray(getattr(self, name), dtype=float) < 0):
-                raise ConfigError(f"{name}={getattr(self, name)} must be ≥ 0")
-        if self.counts_per_rev is not None and self.counts_per_rev <= 0:
-            raise ConfigError(f"counts_per_rev={self.counts_per_rev} must be > 0")
-        if self.delay < 0 or int(self.delay) != self.delay:
-            raise ConfigError(f"delay={self.delay} must be a whole number of samples ≥ 0")
+            arr = as_numbers(name, getattr(self, name))
+            if not np.all(np.isfinite(arr)) or np.any(arr < 0):
+                raise ConfigError(f"{name}={getattr(self, name)} must be finite and ≥ 0")
+        if self.counts_per_rev is not None:
+            c = self.counts_per_rev
+            if not _whole(c) or c <= 0:
+                raise ConfigError(f"counts_per_rev={c!r} must be a whole number > 0")
+        if not _whole(self.delay) or self.delay < 0:
+            raise ConfigError(f"delay={self.delay!r} must be a whole number of samples ≥ 0")
 
     @property
     def is_noisy(self) -> bool:
@@ -50,6 +56,11 @@ class NoiseConfig:
     def as_dict(self) -> dict:
         return {"sigma_q": _plain(self.sigma_q), "sigma_tau": _plain(self.sigma_tau),
                 "counts_per_rev": self.counts_per_rev, "delay": self.delay}
+
+
+def _whole(x) -> bool:
+    return (isinstance(x, int | np.integer | float | np.floating) and not isinstance(x, bool)
+            and math.isfinite(x) and int(x) == x)
 
 
 def _plain(x):

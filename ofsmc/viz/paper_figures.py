@@ -10,7 +10,6 @@ from typing import Any
 import numpy as np
 
 from ofsmc._files import atomic_write
-from ofsmc._signals import deferred_interrupts
 from ofsmc.scenarios.claims import claims_markdown, evaluate_claims
 from ofsmc.scenarios.reproduce import run_paper_scenarios
 from ofsmc.viz.plots import figure, save_figure
@@ -167,13 +166,13 @@ def write_paper(out: str | Path, *, duration: float | None = None, save_results:
     to ``out``; return ``{"figures": [...], "claims": [...], "runs": {...}}``."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    runs = run_paper_scenarios(duration=duration, report=report)
+    def keep(name: str, res) -> None:  # each run as it ends: an interrupt loses none
+        res.save(out / "runs" / f"{name}.npz")
+
+    runs = run_paper_scenarios(duration=duration, report=report,
+                               keep=keep if save_results else None)
     stopped = [name for name, res in runs.items() if res.status == "interrupted"]
     if stopped:  # never draw or judge from a truncated run
-        if save_results:
-            with deferred_interrupts("saving the finished runs"):
-                for name, res in runs.items():
-                    res.save(out / "runs" / f"{name}.npz")
         raise KeyboardInterrupt(f"{stopped[0]} was interrupted")
     figs = []
     for fig in ("fig1", "fig3", "fig4", "fig5"):
@@ -196,7 +195,4 @@ def write_paper(out: str | Path, *, duration: float | None = None, save_results:
                       json.dumps([{"id": c.id, "claim": c.claim, "measured": c.measured,
                                    "holds": c.holds} for c in claims], indent=2) + "\n")
     atomic_write(out / "claims.md", claims_markdown(claims))
-    if save_results:
-        for name, res in runs.items():
-            res.save(out / "runs" / f"{name}.npz")
     return {"figures": sorted(str(p) for p in figs), "claims": claims, "runs": runs}
