@@ -40,7 +40,20 @@ def _raise_interrupt(signum, frame) -> None:
     if _raised_at and now - _raised_at[-1] < SETTLE:
         return
     _raised_at.append(now)
+    if _in_finalizer(frame):  # raised there it would be printed ("Exception ignored in
+        return  # __del__") and lost: the next raise_if_interrupted() raises it instead
     raise KeyboardInterrupt(signal.Signals(signum).name)
+
+
+def _in_finalizer(frame) -> bool:
+    """Whether the interrupted code runs in a ``__del__`` (e.g. llvmlite's, while numba
+    compiles), where Python prints and swallows any exception."""
+    depth = 0
+    while frame is not None and depth < 12:
+        if frame.f_code.co_name == "__del__":
+            return True
+        frame, depth = frame.f_back, depth + 1
+    return False
 
 
 def _note_sigint(signum, frame) -> None:

@@ -469,7 +469,8 @@ def cmd_paper(args: argparse.Namespace) -> int:
         return exit_code()
     print(f"\nclaims ({args.out}/claims.json, claims.md):")
     for c in out["claims"]:
-        print(f"  {c.id:3s} {'holds' if c.holds else 'DOES NOT HOLD':14s} {c.claim}")
+        verdict = "holds" if c.holds else "MARGINAL" if c.marginal else "DOES NOT HOLD"
+        print(f"  {c.id:3s} {verdict:14s} {c.claim}")
         print(f"      {c.measured}")
     print(f"\n{len(out['figures'])} figures in {args.out}/  ({time.perf_counter() - t0:.0f} s)")
     return 0

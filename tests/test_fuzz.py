@@ -12,6 +12,7 @@ from conftest import get_robot
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from lxml import etree
+from test_overrides import CASES as OVERRIDE_CASES
 
 import ofsmc
 from ofsmc.control import ControllerSpec, make_controller
@@ -144,3 +145,145 @@ def test_the_unmutated_sources_pass(name, tmp_path: Path) -> None:
     path = tmp_path / "robot.urdf"
     path.write_bytes(SOURCES[name])
     _check_identities(ofsmc.load_robot(path), np.random.default_rng(1))
+
+
+# ---------------------------------------------------------------- the newer surfaces
+
+CELLS = ("nan", "inf", "-inf", "", "abc", "1e300", "0", "-1", "1,2", '"', "\x00", " ")
+
+
+@st.composite
+def mutated_csv(draw) -> str:
+    """A short two-link log, its cells, rows and header mutated."""
+    lines = list(_CLEAN_CSV)
+    for _ in range(draw(st.integers(1, 4))):
+        kind = draw(st.sampled_from(("cell", "cell", "drop", "repeat", "header", "cut")))
+        k = draw(st.integers(0, len(lines) - 1))
+        if kind == "cell":
+            cells = lines[k].split(",")
+            cells[draw(st.integers(0, len(cells) - 1))] = draw(st.sampled_from(CELLS))
+            lines[k] = ",".join(cells)
+        elif kind == "drop" and len(lines) > 1:
+            del lines[k]
+        elif kind == "repeat":
+            lines.insert(k, lines[k])
+        elif kind == "header":
+            lines[0] = draw(st.sampled_from(("", "t,q_a,q_b,tau_a,tau_b", lines[1])))
+        else:
+            lines[k] = lines[k][: draw(st.integers(0, len(lines[k])))]
+    return "\n".join(lines) + "\n"
+
+
+def _clean_csv() -> list[str]:
+    from conftest import inverse_dynamics_csv
+
+    robot = get_robot("two_link_planar", "base")
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as folder:
+        path = inverse_dynamics_csv(robot, Path(folder) / "c.csv", seconds=3.0)
+        return path.read_text().splitlines()
+
+
+_CLEAN_CSV = _clean_csv()
+
+
+@settings(FUZZ, max_examples=60)
+@given(text=mutated_csv())
+def test_a_mutated_log_is_identified_or_refused(text, tmp_path_factory):
+    from ofsmc.ident import identify
+
+    path = tmp_path_factory.mktemp("log") / "log.csv"
+    path.write_text(text)
+    try:
+        ident = identify([path], get_robot("two_link_planar", "base"), held=False)
+    except OfsmcError:
+        return
+    assert np.all(np.isfinite(ident.theta)) and np.all(np.isfinite(ident.std))
+
+
+JSON_VALUES = (None, "x", [], [float("nan")], [1e300], {}, True, 99, -1, [1.0] * 3,
+               [1.0] * 500, [[1.0]], "NaN")
+
+
+@settings(FUZZ, max_examples=80)
+@given(field=st.sampled_from(("format", "version", "robot", "theta", "pi", "names",
+                              "joint_names", "kinematics", "joint_terms")),
+       value=st.sampled_from(JSON_VALUES), drop=st.booleans())
+def test_a_mutated_parameters_file_loads_or_is_refused(field, value, drop, tmp_path_factory):
+    import json
+
+    data = dict(_PARAMS)
+    if drop:
+        data.pop(field, None)
+    else:
+        data[field] = value
+    path = tmp_path_factory.mktemp("p") / "p.json"
+    path.write_text(json.dumps(data))
+    try:
+        robot = ofsmc.load_robot("two_link_planar", params="full", theta=path)
+    except OfsmcError:
+        return
+    assert np.all(np.isfinite(robot.theta))
+
+
+def _params() -> dict:
+    import tempfile
+
+    from conftest import inverse_dynamics_csv
+
+    from ofsmc.ident import identify
+
+    robot = get_robot("two_link_planar", "base")
+    with tempfile.TemporaryDirectory() as folder:
+        path = inverse_dynamics_csv(robot, Path(folder) / "c.csv", seconds=20.0)
+        return identify([path], robot, params="full", consistent=True, held=False).to_dict()
+
+
+_PARAMS = _params()
+
+
+@settings(FUZZ, max_examples=40)
+@given(text=mutated_urdf())
+def test_a_urdf_that_loads_builds_a_mujoco_plant_that_agrees_or_is_refused(
+        text, tmp_path_factory):
+    pytest.importorskip("mujoco")
+    from ofsmc.sim import MujocoPlant, PlantConfig
+
+    path = tmp_path_factory.mktemp("mj") / "robot.urdf"
+    path.write_bytes(text)
+    try:
+        robot = ofsmc.load_robot(path, params="full")
+    except OfsmcError:
+        return
+    try:
+        plant = MujocoPlant(robot, PlantConfig(engine="mujoco"), 1e-3)
+    except OfsmcError:
+        return
+    assert max(plant.agreement.values()) < 1e-9
+
+
+SET_VALUES = ("0", "-1", "1e300", "nan", "inf", "abc", "true", "none", "1,2", "1,2,3",
+              "0.5", "square", "log-det", "mujoco", "pinocchio", "")
+
+
+@settings(FUZZ, max_examples=150)
+@given(scenario=st.sampled_from(("fig1", "fig3", "fig4", "fig6-model-4", "fig7", "eps-0.05",
+                                 "ur5:asmc", "three_link_planar_vertical:aofbsmc",
+                                 "two_link_planar:smc")),
+       field=st.sampled_from(sorted(OVERRIDE_CASES)),
+       value=st.sampled_from(SET_VALUES))
+def test_set_on_any_scenario_builds_or_is_refused(scenario, field, value):
+    from ofsmc.scenarios import build, default_scenario, get_scenario, override
+
+    if ":" in scenario:
+        robot, name = scenario.split(":")
+        scn = default_scenario(robot, name)
+    else:
+        scn = get_scenario(scenario)
+    try:
+        scn = override(override(scn, "sim.duration", "0.01"), field, value)
+        _, ctl, _ = build(scn)
+    except OfsmcError:
+        return
+    assert field in scn.fixed and ctl is not None

@@ -176,3 +176,46 @@ def test_joint_friction_columns_are_identified(tmp_path) -> None:
             np.testing.assert_allclose(ident.theta[-n:], 0.0, atol=1e-5)
         else:
             np.testing.assert_allclose(ident.theta[-n:], fc, rtol=tol_c)
+
+
+def test_theta_hat_takes_the_identified_friction_and_the_run_options(tmp_path, capsys) -> None:
+    """--theta-hat applies after --friction/--lock/--set: θ̂(0) gets the file's identified
+    friction (not the URDF's), and a --set theta_hat_factor beside it is refused."""
+    from conftest import assert_one_line_error, cli
+
+    robot = ofsmc.load_robot("two_link_planar", params="base", friction=True)
+    amp, off = default_amplitude_offset(robot)
+    ref = SumOfSines(robot.nv, amplitude=amp, offset=off, frequency=0.25)
+    t = np.arange(20000) * 1e-3
+    Q, V, A = ref.sample(t)
+    fv = np.array([0.7, 1.3])
+    T = np.array([pin.rnea(robot.model, robot.data, robot.configuration(Q[k]), V[k], A[k])
+                  + fv * V[k] for k in range(t.size)])
+    header = ",".join(["t", *(f"q_{j}" for j in robot.joint_names),
+                       *(f"tau_{j}" for j in robot.joint_names)])
+    csv = tmp_path / "f.csv"
+    np.savetxt(csv, np.column_stack([t, Q, T]), delimiter=",", fmt="%.17g", header=header,
+               comments="")
+    params = tmp_path / "p.json"
+    code, _, err = cli(["identify", str(csv), "--robot", "two_link_planar", "--friction",
+                        "--sampled-torque", "--cutoff", "30", "--out", str(params)], capsys)
+    assert code == 0, err
+    out = tmp_path / "r.npz"
+    code, _, err = cli(["run", "--controller", "asmc", "--friction", "--theta-hat",
+                        str(params), "--duration", "0.01", "--out", str(out), "--json"], capsys)
+    assert code == 0, err
+    from ofsmc.sim import load_result
+
+    res = load_result(out)
+    names = res.meta.get("theta_names") or []
+    theta0 = res.signals["theta_hat"][0]
+    model = ofsmc.load_robot("two_link_planar", params="masses", friction=True)
+    par = model.parameterization
+    fv_at = [par.names.index(f"{j}.Fv") for j in model.joint_names]
+    np.testing.assert_allclose(theta0[fv_at], fv, rtol=1e-5)
+    assert names == [] or names == list(par.names)
+    code, _, err = cli(["run", "--controller", "asmc", "--theta-hat", str(params), "--set",
+                        "theta_hat_factor=0.5", "--duration", "0.01", "--out",
+                        str(tmp_path / "x.npz")], capsys)
+    assert code == 2
+    assert_one_line_error(err, "both set θ̂")

@@ -248,3 +248,23 @@ def test_theta_hat_and_its_factor_are_not_both_taken():
 def test_fixed_is_a_record_not_a_setting():
     with pytest.raises(ConfigError, match="record of what was set"):
         override(_base(), "fixed", "x")
+
+
+def test_the_cli_set_changes_a_ur5_run(tmp_path, capsys):
+    """The reproduction: ofsmc run --robot ur5 --controller asmc --set
+    controller.adaptation.gamma=1000 is no longer the run without it."""
+    from conftest import cli
+
+    from ofsmc.sim import load_result
+
+    runs = {}
+    for name, extra in (("auto", []), ("set", ["--set", "controller.adaptation.gamma=1000"])):
+        code, _, err = cli(["run", "--robot", "ur5", "--controller", "asmc", "--duration",
+                            "0.3", "--out", str(tmp_path / f"{name}.npz"), "--json", *extra],
+                           capsys)
+        assert code == 0, err
+        runs[name] = load_result(tmp_path / f"{name}.npz")
+    assert not np.array_equal(runs["auto"].signals["theta_hat"], runs["set"].signals["theta_hat"])
+    header = runs["set"].meta["scenario"]
+    assert header["controller"]["adaptation"]["gamma"] == 1000.0
+    assert "controller.adaptation.gamma" in header["fixed"]

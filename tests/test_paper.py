@@ -12,12 +12,15 @@ import pytest
 from ofsmc.cli import main
 from ofsmc.scenarios import PAPER_SCENARIOS
 from ofsmc.scenarios.claims import evaluate_claims
+from ofsmc.scenarios.ensemble import MARGINAL
 from ofsmc.scenarios.reproduce import run_paper_scenarios
 
 
 @pytest.fixture(scope="module")
 def runs():
-    return run_paper_scenarios(duration=8.0)
+    """8 s runs, but the marginal ones whole (20 s) and as ensembles: their verdicts are the
+    paper's and every CPU's."""
+    return run_paper_scenarios(duration=8.0, full=MARGINAL)
 
 
 @pytest.fixture(scope="module")
@@ -101,29 +104,59 @@ def test_claim_6_smo_pinned_reading(runs, claims) -> None:
     assert after4 > first  # the drift after 4 s is larger than the first second's change
     assert claims["6d"].holds
     # the discontinuous −K sgn(ŝ) in (28) makes the bounded loop escape
-    assert escape.status == "diverged" and escape.t_end < smo.t_end
+    ens = escape.meta["ensemble"]
+    assert ens["escaped"] == 1.0 and ens["t_escape"]["max"] < smo.t_end, ens
     assert claims["6e"].holds and claims["6f"].holds
     # the observer tracks the measured position far inside its switching layer
     assert np.abs(e[t > 1.0]).max() < smo.meta["scenario"]["controller"]["smo"]["lambda1o"]
 
 
 def test_claim_6_printed_readings(runs, claims) -> None:
-    """Each printed reading escapes at 1 ms, the printed v at once (before the first switch of
-    the reference at 4 s), the printed W at that first switch, where the observer's switching
-    authority is below the reference's acceleration."""
-    w, w_fine = runs["smo-printed-w"], runs["smo-printed-w-fine"]
-    nov, nov_fine = runs["smo-printed-w-nov"], runs["smo-printed-w-nov-fine"]
-    v, v_fine = runs["smo-printed-v"], runs["smo-printed-v-fine"]
+    """Each printed reading escapes at 1 ms in every member of its ensemble: the printed v at
+    once (before the first switch of the reference at 4 s), the printed W without v at that
+    first switch (where the observer's switching authority is below the reference's
+    acceleration, to 1 ms in every member), the printed W with v after it (its escape time
+    moves by seconds with the last bits: 4.2 s in most members, 8.25 s in one on this CPU and
+    4.2 s on another — so only "after the first switch, within the 20 s" is asserted)."""
+    w, nov, v = runs["smo-printed-w"], runs["smo-printed-w-nov"], runs["smo-printed-v"]
     for res in (w, nov, v):
-        assert res.status == "diverged"
-    assert v.t_end < 4.0 < nov.t_end and 4.0 < w.t_end
-    assert w_fine.t_end > w.t_end  # the finer period carries the printed W further
+        ens = res.meta["ensemble"]
+        assert ens["size"] == 8 and ens["escaped"] == 1.0, ens
+    assert v.meta["ensemble"]["t_escape"]["max"] < 4.0
+    te = nov.meta["ensemble"]["t_escape"]
+    assert 4.0 < te["min"] and te["max"] < 5.0 and te["max"] - te["min"] < 0.01
+    assert 4.0 < w.meta["ensemble"]["t_escape"]["min"] <= w.meta["duration"]
     auth = claims["6h"].numbers["authority"]
     assert min(auth["authority"]) < max(auth["max_qdd_d"])
+    v_fine, nov_fine = runs["smo-printed-v-fine"], runs["smo-printed-w-nov-fine"]
     assert v_fine.status == "diverged" and v_fine.t_end < 4.0
     # without v the printed W escapes at the first switch at 0.1 ms too: not a rounding effect
     assert nov_fine.status == "diverged" and 4.0 < nov_fine.t_end < 5.0
     assert not (claims["6g"].holds or claims["6h"].holds or claims["6i"].holds)
+    assert not any(claims[c].marginal for c in ("6g", "6h", "6i"))
+
+
+def test_an_ensemble_verdict_needs_every_member():
+    from types import SimpleNamespace
+
+    from ofsmc.scenarios.ensemble import ensemble_summary, perturbed_start, verdict
+
+    def res(status, t):
+        return SimpleNamespace(status=status, t_end=t, meta={})
+
+    mixed = SimpleNamespace(meta={"ensemble": ensemble_summary(
+        [res("ok", 20.0), res("diverged", 4.2), res("diverged", 4.4)])}, status="ok")
+    assert verdict(mixed) is None
+    assert mixed.meta["ensemble"]["t_escape"] == {"min": 4.2, "median": pytest.approx(4.3),
+                                                  "max": 4.4}
+    assert verdict(SimpleNamespace(meta={"ensemble": ensemble_summary(
+        [res("ok", 20.0)] * 3)}, status="ok")) is True
+    q0 = np.zeros(2)
+    starts = [perturbed_start(q0, k) for k in range(8)]
+    assert np.array_equal(starts[0], q0)
+    steps = [s - q0 for s in starts[1:]]
+    assert all(np.count_nonzero(d) == 1 and abs(d).max() <= 4e-12 for d in steps)
+    assert len({tuple(d) for d in steps}) == 7  # every member a different start
 
 
 def test_claim_7_lyapunov(runs, claims) -> None:
@@ -134,7 +167,8 @@ def test_claim_7_lyapunov(runs, claims) -> None:
 
 def test_claim_8_eps_005_is_too_slow(runs, claims) -> None:
     free, limited, ok = runs["eps-0.05-nolimit"], runs["eps-0.05"], runs["fig4"]
-    assert free.status == "diverged" and free.t_end < 8.0
+    ens = free.meta["ensemble"]  # every member escapes; when, moves by a second
+    assert ens["escaped"] == 1.0 and ens["t_escape"]["max"] < 8.0, ens
     assert limited.status == "ok"
     assert min(m(limited)["rms_error"]) > 5 * max(m(ok)["rms_error"])
     assert limited.meta["design"]["warnings"] and not ok.meta["design"]["warnings"]
@@ -150,5 +184,5 @@ def test_paper_command_writes_figures_and_claims(tmp_path: Path, capsys) -> None
     data = json.loads((tmp_path / "claims.json").read_text())
     assert {c["id"] for c in data} >= {"1", "2", "3", "4", "5a", "5b", "6a", "6e", "6f", "6g",
                                         "6h", "6i", "7", "8"}
-    assert all(set(c) == {"id", "claim", "measured", "holds"} for c in data)
+    assert all(set(c) == {"id", "claim", "measured", "holds", "marginal"} for c in data)
     assert (tmp_path / "claims.md").read_text().startswith("| id | claim |")

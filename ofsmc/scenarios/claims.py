@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from ofsmc._json import as_floats
+from ofsmc.scenarios.ensemble import describe, verdict
 
 __all__ = ["CLAIM_RUNS", "Claim", "claims_markdown", "evaluate_claims", "switching_authority"]
 
@@ -19,13 +20,16 @@ __all__ = ["CLAIM_RUNS", "Claim", "claims_markdown", "evaluate_claims", "switchi
 @dataclass(frozen=True)
 class Claim:
     """One claim: ``id``, the ``claim`` in words, what was ``measured`` (numbers and the rule
-    they were judged by) and whether it ``holds``."""
+    they were judged by) and whether it ``holds``; ``marginal`` when the members of an
+    ensemble (:mod:`ofsmc.scenarios.ensemble`) disagree, so no verdict stands (``holds`` is
+    then false)."""
 
     id: str
     claim: str
     measured: str
     holds: bool
     numbers: dict[str, Any]
+    marginal: bool = False
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -175,10 +179,13 @@ def claim_6(smo, escape) -> list[Claim]:
                "theta1_end": float(th1[-1]), "drift_after_4s": drift_late}),
         Claim("6e", "Adding the discontinuous control term −K sgn(ŝ) to (28) makes the loop "
               "escape (K = 15)",
-              f"with −K sgn(ŝ): {escape.status} at t = {escape.t_end:.3f} s; without: "
-              f"{smo.status} through {smo.t_end:.1f} s; rule: it diverges and the loop without "
-              "it does not", bool(escape.status == "diverged" and bounded),
-              {"t_end_with_term": escape.t_end, "status_with_term": escape.status}),
+              f"with −K sgn(ŝ): {describe(escape)}; without: "
+              f"{smo.status} through {smo.t_end:.1f} s; rule: it diverges (every member of "
+              "the ensemble) and the loop without it does not",
+              bool(verdict(escape) is False and bounded),
+              {"t_end_with_term": escape.t_end, "status_with_term": escape.status,
+               "ensemble": escape.meta.get("ensemble")},
+              marginal=verdict(escape) is None),
         Claim("6f", "The SMO loop stays bounded for 20 s without the extra term",
               f"{smo.status} through t = {smo.t_end:.2f} s, RMS e1 "
               f"{_fmt(_m(smo)['rms_error'])} rad, max |τ| {np.abs(s['tau']).max():.3g} N·m; "
@@ -235,15 +242,18 @@ def claim_printed(printed_w, printed_w_fine, no_v, no_v_fine, printed_v, printed
     ]
     out = []
     for cid, text, coarse, fine, extra in rows:
-        ok = coarse.status == "ok" and fine.status == "ok"
+        bounded = verdict(coarse)
+        ok = bounded is True and fine.status == "ok"
         out.append(Claim(
             cid, text,
-            f"1 ms: {_outcome(coarse)} of {coarse.meta['duration']:g} s; 0.1 ms: "
+            f"1 ms: {describe(coarse)} of {coarse.meta['duration']:g} s; 0.1 ms (one run): "
             f"{_outcome(fine)} of {fine.meta['duration']:g} s{extra}; rule: bounded at both "
-            "periods", bool(ok),
+            "periods (at 1 ms in every member of the ensemble)", bool(ok),
             {"status_1ms": coarse.status, "t_end_1ms": coarse.t_end,
+             "ensemble_1ms": coarse.meta.get("ensemble"),
              "status_01ms": fine.status, "t_end_01ms": fine.t_end,
-             **({"authority": auth} if cid == "6h" else {})}))
+             **({"authority": auth} if cid == "6h" else {})},
+            marginal=bounded is None))
     return out
 
 
@@ -270,15 +280,18 @@ def claim_7(fig1) -> Claim:
 def claim_8(eps05, eps05_free, eps001) -> Claim:
     a, c = _m(eps05), _m(eps001)
     warned = bool(eps05.meta.get("design", {}).get("warnings"))
-    ok = eps05_free.status == "ok" and max(a["rms_error"]) < 2 * max(c["rms_error"])
+    free = verdict(eps05_free)
+    ok = free is True and max(a["rms_error"]) < 2 * max(c["rms_error"])
     return Claim("8", "The paper's observer ε = 0.05 (H = I) is fast enough for the loop "
                  "(§4.1, Figs 4–5)",
                  f"design check {'warns' if warned else 'passes'}; without a torque limit "
-                 f"{eps05_free.status} at t = {eps05_free.t_end:.3f} s; with τ_max = 300 N·m "
+                 f"{describe(eps05_free)}; with τ_max = 300 N·m "
                  f"RMS e1 {_fmt(a['rms_error'])} rad vs {_fmt(c['rms_error'])} rad at ε = 0.01",
                  bool(ok), {"t_end_nolimit": eps05_free.t_end, "status_nolimit":
-                            eps05_free.status, "rms_error": a["rms_error"],
-                            "rms_error_eps_001": c["rms_error"], "design_warned": warned})
+                            eps05_free.status, "ensemble_nolimit":
+                            eps05_free.meta.get("ensemble"), "rms_error": a["rms_error"],
+                            "rms_error_eps_001": c["rms_error"], "design_warned": warned},
+                 marginal=free is None)
 
 
 def evaluate_claims(runs: dict[str, Any]) -> list[Claim]:
@@ -297,6 +310,15 @@ def evaluate_claims(runs: dict[str, Any]) -> list[Claim]:
 def claims_markdown(claims: list[Claim]) -> str:
     lines = ["| id | claim | measured | holds |", "|---|---|---|---|"]
     for c in claims:
+        verdict_text = "yes" if c.holds else "marginal" if c.marginal else "**no**"
         lines.append(f"| {c.id} | {c.claim} | {c.measured.replace('|', chr(92) + '|')} | "
-                     f"{'yes' if c.holds else '**no**'} |")
+                     f"{verdict_text} |")
+    from ofsmc.scenarios.ensemble import ENSEMBLE_SIZE, MARGINAL, PERTURBATION
+
+    lines += ["", f"The runs whose outcome moves with rounding ({', '.join(MARGINAL)}) are "
+              f"measured as ensembles of {ENSEMBLE_SIZE}: the scenario and "
+              f"{ENSEMBLE_SIZE - 1} copies with one joint's q(0) moved by {PERTURBATION:g} rad "
+              "(joint and sign cycling); a verdict stands only where every member agrees, "
+              "else the claim is marginal. The spread (min / median / max escape time) is in "
+              "the measured column."]
     return "\n".join(lines) + "\n"

@@ -259,11 +259,15 @@ def timed_chunks_many(plans: list[FusedPlan], logs: list[dict], ns: list[int], p
                 _chunk_many(lst, limit, n_arr[sel], c, k)
                 codes[sel], k_done[sel] = c, k
 
-    advance(1)  # the first call may compile or load
+    from ofsmc._signals import raise_if_interrupted
+
     wall0 = time.perf_counter()
     try:
+        advance(1)  # the first call may compile or load
+        wall0 = time.perf_counter()
         limit = 1
         while np.any((codes == 0) & (k_done < n_arr)):
+            raise_if_interrupted("the next chunk")  # one a library swallowed stops here
             limit += every
             advance(limit)
             if progress is not None:

@@ -456,7 +456,11 @@ def _run_stepwise(plant, controller, cfg, sensor, q, v, logs, extra, progress):
     wall0 = time.perf_counter()
     k = 0
     try:
+        from ofsmc._signals import raise_if_interrupted
+
         for k in range(n):
+            if not k & 1023:
+                raise_if_interrupted("the next samples")  # one a library swallowed
             t = k * dt
             q_meas = measure(k, q)
             tau = step(t, q_meas, v if needs_v else None)

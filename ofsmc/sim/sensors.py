@@ -41,11 +41,11 @@ class NoiseConfig:
         for name in ("sigma_q", "sigma_tau"):
             arr = as_numbers(name, getattr(self, name))
             if not np.all(np.isfinite(arr)) or np.any(arr < 0):
-                raise ConfigError(f"{name}={getattr(self, name)} must be finite and ≥ 0")
+                raise ConfigError(f"{name}={getattr(self, name)} must be ≥ 0 and finite")
         if self.counts_per_rev is not None:
             c = self.counts_per_rev
             if not _whole(c) or c <= 0:
-                raise ConfigError(f"counts_per_rev={c!r} must be a whole number > 0")
+                raise ConfigError(f"counts_per_rev={c!r} must be > 0 (a whole number)")
         if not _whole(self.delay) or self.delay < 0:
             raise ConfigError(f"delay={self.delay!r} must be a whole number of samples ≥ 0")
 

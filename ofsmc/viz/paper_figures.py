@@ -193,6 +193,7 @@ def write_paper(out: str | Path, *, duration: float | None = None, save_results:
     claims = evaluate_claims(runs)
     atomic_write(out / "claims.json",
                       json.dumps([{"id": c.id, "claim": c.claim, "measured": c.measured,
-                                   "holds": c.holds} for c in claims], indent=2) + "\n")
+                                   "holds": c.holds, "marginal": c.marginal}
+                                  for c in claims], indent=2) + "\n")
     atomic_write(out / "claims.md", claims_markdown(claims))
     return {"figures": sorted(str(p) for p in figs), "claims": claims, "runs": runs}
