@@ -10,7 +10,7 @@ no noise, on:
 5. on 3 and 4, the adaptive controllers again with the joints' friction and armature columns
    in θ (``--friction --armature``), started at zero: adaptation has to find them.
 
-Prints a Markdown table (worst joint's RMS tracking error [rad], after the 0.25 s transient).
+Prints a Markdown table (worst joint's RMS tracking error [rad], after the 1 s transient).
 Run: ``python examples/against_another_engine.py [--duration S] [--json OUT]``.
 """
 

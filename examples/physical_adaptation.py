@@ -45,7 +45,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     runs = {(r, g, law): run(r, law, kw, args.duration)
             for r in ROBOTS for g, kw in GUESSES.items() for law in LAWS}
-    print("| robot | θ̂(0) | law | non-physical samples | min λ(Ĵ) [kg·m²] | RMS e1 after 0.25 s "
+    print("| robot | θ̂(0) | law | non-physical samples | min λ(Ĵ) [kg·m²] | RMS e1 after 1 s "
           "[rad] | Σ mass error [kg], start → end | law's distance, start → end |")
     print("|---|---|---|---|---|---|---|---|")
     for (r, g, law), res in runs.items():

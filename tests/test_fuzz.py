@@ -4,6 +4,7 @@ streams never crash ofsmc, never return NaN, and never raise anything but an ``O
 from __future__ import annotations
 
 import copy
+import functools
 from pathlib import Path
 
 import numpy as np
@@ -155,7 +156,7 @@ CELLS = ("nan", "inf", "-inf", "", "abc", "1e300", "0", "-1", "1,2", '"', "\x00"
 @st.composite
 def mutated_csv(draw) -> str:
     """A short two-link log, its cells, rows and header mutated."""
-    lines = list(_CLEAN_CSV)
+    lines = list(_clean_csv())
     for _ in range(draw(st.integers(1, 4))):
         kind = draw(st.sampled_from(("cell", "cell", "drop", "repeat", "header", "cut")))
         k = draw(st.integers(0, len(lines) - 1))
@@ -174,7 +175,8 @@ def mutated_csv(draw) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _clean_csv() -> list[str]:
+@functools.cache
+def _clean_csv() -> tuple[str, ...]:
     from conftest import inverse_dynamics_csv
 
     robot = get_robot("two_link_planar", "base")
@@ -182,10 +184,7 @@ def _clean_csv() -> list[str]:
 
     with tempfile.TemporaryDirectory() as folder:
         path = inverse_dynamics_csv(robot, Path(folder) / "c.csv", seconds=3.0)
-        return path.read_text().splitlines()
-
-
-_CLEAN_CSV = _clean_csv()
+        return tuple(path.read_text().splitlines())
 
 
 @settings(FUZZ, max_examples=60)
@@ -213,7 +212,7 @@ JSON_VALUES = (None, "x", [], [float("nan")], [1e300], {}, True, 99, -1, [1.0] *
 def test_a_mutated_parameters_file_loads_or_is_refused(field, value, drop, tmp_path_factory):
     import json
 
-    data = dict(_PARAMS)
+    data = dict(_params())
     if drop:
         data.pop(field, None)
     else:
@@ -227,6 +226,7 @@ def test_a_mutated_parameters_file_loads_or_is_refused(field, value, drop, tmp_p
     assert np.all(np.isfinite(robot.theta))
 
 
+@functools.cache
 def _params() -> dict:
     import tempfile
 
@@ -238,9 +238,6 @@ def _params() -> dict:
     with tempfile.TemporaryDirectory() as folder:
         path = inverse_dynamics_csv(robot, Path(folder) / "c.csv", seconds=20.0)
         return identify([path], robot, params="full", consistent=True, held=False).to_dict()
-
-
-_PARAMS = _params()
 
 
 @settings(FUZZ, max_examples=40)

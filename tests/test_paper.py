@@ -186,3 +186,28 @@ def test_paper_command_writes_figures_and_claims(tmp_path: Path, capsys) -> None
                                         "6h", "6i", "7", "8"}
     assert all(set(c) == {"id", "claim", "measured", "holds", "marginal"} for c in data)
     assert (tmp_path / "claims.md").read_text().startswith("| id | claim |")
+
+
+@pytest.mark.slow
+def test_the_verdicts_are_the_same_with_kernels_for_a_generic_cpu(claims, tmp_path) -> None:
+    """The kernels compiled for a generic x86-64 (no AVX, other rounding in the vectorized
+    loops) give every claim the same verdict as the host's: what a claim states does not move
+    with the CPU. (A fresh numba cache: the generic kernels compile once, ~1 min.)"""
+    import os
+    import subprocess
+    import sys
+
+    code = ("import json\n"
+            "from ofsmc.scenarios.claims import evaluate_claims\n"
+            "from ofsmc.scenarios.ensemble import MARGINAL\n"
+            "from ofsmc.scenarios.reproduce import run_paper_scenarios\n"
+            "runs = run_paper_scenarios(duration=8.0, full=MARGINAL)\n"
+            "print(json.dumps({c.id: [c.holds, c.marginal] for c in evaluate_claims(runs)}))\n")
+    env = dict(os.environ, NUMBA_CPU_NAME="generic", NUMBA_CPU_FEATURES="",
+               NUMBA_CACHE_DIR=str(tmp_path / "numba"), OPENBLAS_NUM_THREADS="1")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         env=env, timeout=1800)
+    assert out.returncode == 0, out.stderr[-3000:]
+    generic = json.loads(out.stdout.strip().splitlines()[-1])
+    host = {cid: [c.holds, c.marginal] for cid, c in claims.items()}
+    assert generic == host
