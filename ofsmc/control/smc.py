@@ -17,7 +17,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ofsmc._validation import FloatArray, as_vector, broadcast_vector, require_positive
+from ofsmc._validation import (
+    FloatArray,
+    as_numbers,
+    as_vector,
+    broadcast_vector,
+    require_positive,
+)
 from ofsmc.control import kernels
 from ofsmc.control.base import Controller
 from ofsmc.control.shared import GradientAdaptation, LogDetAdaptation, SmoothProjection
@@ -120,7 +126,10 @@ class AdaptationConfig:
         require_positive("gamma", self.gamma)
         require_positive("delta", self.delta)
         require_positive("log_det_gain", self.log_det_gain)
-        lo, hi = np.asarray(self.lower, dtype=float), np.asarray(self.upper, dtype=float)
+        lo, hi = as_numbers("lower", self.lower), as_numbers("upper", self.upper)
+        if lo.ndim > 1 or hi.ndim > 1 or (lo.size > 1 and hi.size > 1 and lo.size != hi.size):
+            raise ConfigError(f"projection bounds lower={self.lower} and upper={self.upper}: "
+                              "give a scalar or one value per parameter for each (of one size)")
         if self.projection and not np.all(lo < hi):
             raise ConfigError(
                 f"projection bounds lower={self.lower} and upper={self.upper} must satisfy a < b"

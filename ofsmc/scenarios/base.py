@@ -420,7 +420,8 @@ def build(scn: Scenario):
 
     check_settings(scn)
     model = scenario_robot(scn)
-    theta_true = model.theta if scn.theta_true is None else np.asarray(scn.theta_true, float)
+    theta_true = model.theta if scn.theta_true is None else _with_joint_terms(
+        model, scn.theta_true)
     plant = model.with_theta(theta_true) if scn.theta_true is not None else model
     if scn.payload:
         plant = plant.with_payload(scn.payload)
@@ -428,6 +429,9 @@ def build(scn: Scenario):
     if scn.auto:
         keep = [p.partition(".")[2] for p in scn.fixed if p.startswith("controller.")]
         spec, amplitude, offset = auto_spec(model, scn.controller, scn.reference, keep=keep)
+    if spec.theta_hat is not None:
+        spec = dataclasses.replace(spec, theta_hat=tuple(_with_joint_terms(model,
+                                                                           spec.theta_hat)))
     if scn.theta_hat_factor is not None:
         spec = dataclasses.replace(spec, theta_hat=tuple(scn.theta_hat_factor * theta_true))
     if scn.theta_hat_guess == "box":
@@ -447,6 +451,17 @@ def build(scn: Scenario):
     # the controller's model carries the structure; θ̂ comes from the spec (default: the URDF's)
     controller = make_controller(spec, model, reference, scn.sim.dt)
     return plant, controller, scn.sim
+
+
+def _with_joint_terms(model, values) -> np.ndarray:
+    """A θ given for the inertial parameters only (the paper's scenarios give masses) on a
+    robot whose θ also has joint terms (``friction``, ``armature``): those terms get the
+    robot's own values (the URDF's). A θ of the full size is taken as it is."""
+    theta = np.asarray(values, dtype=float)
+    par = model.parameterization
+    if theta.ndim == 1 and theta.size == par.inertial_size < par.size:
+        theta = np.concatenate([theta, model.theta[par.inertial_size:]])
+    return theta
 
 
 _EXCITATIONS: dict[tuple, Any] = {}
