@@ -14,7 +14,7 @@ import hashlib
 import os
 from pathlib import Path
 
-__all__ = ["cache_dir", "use_source_keyed_cache"]
+__all__ = ["cache_dir", "is_cold", "use_source_keyed_cache"]
 
 
 def cache_dir(package: Path, root: Path) -> Path:
@@ -59,3 +59,19 @@ def use_source_keyed_cache() -> None:
         import numba
 
         numba.config.CACHE_DIR = str(folder)
+
+
+#: a kernel cache holding fewer index files than this is compiling from nothing
+WARM_INDEXES = 20
+
+
+def is_cold() -> bool:
+    """Whether the kernels will compile now (first use, or the first after an edit of the
+    sources): numba's cache folder holds (almost) no index files yet."""
+    folder = os.environ.get("NUMBA_CACHE_DIR")
+    if not folder:
+        return False
+    try:
+        return sum(1 for _ in Path(folder).rglob("*.nbi")) < WARM_INDEXES
+    except OSError:
+        return False

@@ -349,17 +349,18 @@ class ProgressBar:
         self.mode = progress_mode()
         self.enabled = self.mode != "none"
         self._bar = None
-        self._last = -math.inf
+        self._last, self._done = -math.inf, -1
 
     def __call__(self, done: int, total: int, *_: object) -> None:
+        _TICKER.stop()  # the work has begun: compiling is over
         if not self.enabled or total == 0:
             return
         if self.mode == "lines":
             import time
 
             now = time.monotonic()
-            if now - self._last >= 1.0 or done >= total:
-                self._last = now
+            if (now - self._last >= 1.0 or done >= total) and done != self._done:
+                self._last, self._done = now, done
                 print(f"ofsmc: {self.label} {done * self.scale:.6g}/{total * self.scale:.6g} "
                       f"{self.unit}", file=sys.stderr, flush=True)
             return
@@ -387,7 +388,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     from ofsmc._signals import deferred_interrupts
 
     scn = _scenario_from_args(args)
-    out = Path(args.out) if args.out else Path("out") / f"{scn.name}.npz"
+    out = Path(args.out) if args.out else Path("out") / f"{Path(scn.name).name}.npz"
     if out.suffix != ".npz" and not out.is_dir():
         out = out.with_name(out.name + ".npz")
     check_writable(out, what="--out")
@@ -450,9 +451,19 @@ def cmd_paper(args: argparse.Namespace) -> int:
     from ofsmc._files import check_writable
 
     check_writable(Path(args.out) / "claims.json", what="--out")
+    statuses: dict[str, tuple[str, float]] = {}
+
+    def report_and_note(name: str, res, seconds: float) -> None:
+        statuses[name] = (res.status, res.t_end)
+        report(name, res, seconds)
+
+    # the claims measure escapes (the SMO's printed readings, the paper's ε = 0.05): their
+    # divergences are expected, said once below instead of a warning each
+    quiet = _DropDivergences()
+    logging.getLogger("ofsmc.sim.loop").addFilter(quiet)  # where the records are made
     try:
         out = write_paper(args.out, duration=args.duration, save_results=not args.no_results,
-                          report=report)
+                          report=report_and_note)
     except KeyboardInterrupt:
         from ofsmc._signals import exit_code
 
@@ -467,13 +478,38 @@ def cmd_paper(args: argparse.Namespace) -> int:
                   f"figures or claims written (they need every run whole){kept}",
                   file=sys.stderr)
         return exit_code()
+    finally:
+        logging.getLogger("ofsmc.sim.loop").removeFilter(quiet)
+    escaped = [f"{n} ({t:.3f} s)" for n, (st, t) in statuses.items() if st == "diverged"]
+    if escaped:
+        print(f"\n{len(escaped)} runs escaped, as the claims that measure them expect "
+              f"(ensemble members: {quiet.dropped - len(escaped)} more): {', '.join(escaped)}")
     print(f"\nclaims ({args.out}/claims.json, claims.md):")
     for c in out["claims"]:
         verdict = "holds" if c.holds else "MARGINAL" if c.marginal else "DOES NOT HOLD"
         print(f"  {c.id:3s} {verdict:14s} {c.claim}")
         print(f"      {c.measured}")
     print(f"\n{len(out['figures'])} figures in {args.out}/  ({time.perf_counter() - t0:.0f} s)")
+    if not args.no_results:
+        runs = Path(args.out) / "runs"
+        size = sum(p.stat().st_size for p in runs.glob("*.npz"))
+        print(f"the runs: {runs}/ ({len(out['runs'])} result files, {size / 1e6:.0f} MB; "
+              "--no-results does not keep them)")
     return 0
+
+
+class _DropDivergences(logging.Filter):
+    """Drops the log records of divergences (:data:`ofsmc.sim.loop.DIVERGED`), counting them."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.dropped = 0
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        if getattr(record, "divergence", False):
+            self.dropped += 1
+            return False
+        return True
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
@@ -709,7 +745,10 @@ def _print_metrics(scn, result, m: dict) -> None:
         fx = {k: v for k, v in (plant.get("effects") or {}).items() if any(v)}
         engine = f"MuJoCo {plant.get('version')} RK4" + (
             " with " + ", ".join(f"{k} {max(v):g}" for k, v in fx.items()) if fx else "")
-    print(f"  real-time factor {meta.get('real_time_factor', float('nan')):.1f}× ({path}; "
+    rtf = meta.get("real_time_factor")
+    rtf_text = f"{rtf:.1f}×" if isinstance(rtf, int | float) and math.isfinite(rtf) else \
+        "not timed (too few samples ran)"
+    print(f"  real-time factor {rtf_text} ({path}; "
           f"plant: {engine})")
 
 
@@ -741,6 +780,46 @@ def _preload() -> None:
         import ofsmc.scenarios  # noqa: F401
     if received:
         raise KeyboardInterrupt("interrupted while loading")
+    from ofsmc._numba_cache import is_cold
+
+    if is_cold():
+        print("ofsmc: first use: compiling the numba kernels, once (about 30 s for a run, "
+              "1–2 min for paper or bench on 2 cores); later commands load them in about a "
+              "second", file=sys.stderr, flush=True)
+        _TICKER.start()
+
+
+class _Ticker:
+    """While the kernels compile, a line on stderr every 15 s (when progress is shown), until
+    the first progress report or the end of the command."""
+
+    def __init__(self) -> None:
+        import threading
+
+        self._stop = threading.Event()
+        self._thread = None
+
+    def start(self) -> None:
+        import threading
+        import time
+
+        if progress_mode() == "none" or self._thread is not None:
+            return
+        t0 = time.monotonic()
+
+        def run() -> None:
+            while not self._stop.wait(15.0):
+                print(f"ofsmc: still compiling ({time.monotonic() - t0:.0f} s)",
+                      file=sys.stderr, flush=True)
+
+        self._thread = threading.Thread(target=run, daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+
+
+_TICKER = _Ticker()
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -760,13 +839,24 @@ def main(argv: Sequence[str] | None = None) -> int:
                 root.setLevel(logging.WARNING)
             if args.command not in ("robots", "controllers"):
                 _preload()
-            return int(args.func(args))
+            try:
+                return int(args.func(args))
+            finally:
+                _TICKER.stop()
     except OfsmcError as err:
         print(f"ofsmc: error: {err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("ofsmc: interrupted", file=sys.stderr)
         return exit_code()
+    except BrokenPipeError:  # `ofsmc ... | head`: the reader left; end quietly (128 + SIGPIPE)
+        import os
+
+        try:
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        except OSError:
+            pass
+        return 141
 
 
 if __name__ == "__main__":

@@ -254,9 +254,9 @@ def test_interrupted_run_is_saved_as_interrupted(signals, code, tmp_path: Path, 
     for sig in signals:
         proc.send_signal(sig)
         time.sleep(0.02)
-    _, err = proc.communicate(timeout=60)
+    printed, err = proc.communicate(timeout=60)
     assert proc.returncode == code, err
-    assert "Traceback" not in err
+    assert "Traceback" not in err and "inf×" not in printed and "real-time factor" in printed
     res = load_result(out)
     assert res.status == "interrupted" and 0 < res.t_end < 2000
     assert res.signals["q"].shape[0] == res.t.size and "V" in res.signals
@@ -943,3 +943,28 @@ def test_simulate_many_says_what_a_run_must_be():
     robot = get_robot("two_link_planar", "masses")
     with pytest.raises(ConfigError, match=r"run 0 is tuple of 2; expected a tuple \(plant_robot"):
         simulate_many([(robot, controller("asmc"))])
+
+
+def test_a_closed_pipe_ends_quietly():
+    """``ofsmc run --list | head -0``: the reader has gone; no BrokenPipeError traceback."""
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
+    proc = subprocess.Popen([sys.executable, "-m", "ofsmc", "run", "--list"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env)
+    proc.stdout.close()
+    err = proc.stderr.read().decode()
+    proc.wait(timeout=120)
+    assert proc.returncode in (0, 141) and "Traceback" not in err, err
+
+
+def test_default_output_goes_under_out_whatever_the_robot_path(tmp_path: Path, monkeypatch,
+                                                               capsys):
+    urdf = _urdf(tmp_path / "models", TWO_LINK, "arm.urdf") if (tmp_path / "models").mkdir() \
+        is None else None
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    code, _, err = cli(["run", "--robot", str(urdf.resolve()), "--controller", "smc",
+                          "--duration", "0.05"], capsys)
+    assert code == 0, err
+    assert (work / "out" / "arm-smc.npz").is_file()
+    assert list((tmp_path / "models").iterdir()) == [urdf]

@@ -178,6 +178,10 @@ def test_claim_8_eps_005_is_too_slow(runs, claims) -> None:
 def test_paper_command_writes_figures_and_claims(tmp_path: Path, capsys) -> None:
     code = main(["paper", "--out", str(tmp_path), "--duration", "2", "--no-results"])
     assert code == 0
+    cap = capsys.readouterr()
+    # the escapes the claims measure are said once, not warned about one by one
+    assert "runs escaped, as the claims that measure them expect" in cap.out
+    assert "rejected the sample" not in cap.err and "left the bounds" not in cap.err
     for name in [f"fig{k}" for k in range(1, 12)] + ["eps"]:
         png = tmp_path / f"{name}.png"
         assert png.is_file() and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -115,3 +115,31 @@ def test_live_replay_serves_and_prints_the_url(results) -> None:
     proc = getattr(viewer.window, "server_proc", None)
     if proc is not None:
         proc.kill()
+
+
+def test_several_runs_are_placed_by_their_size_and_labelled(results, tmp_path: Path) -> None:
+    """The 2 m two-link arm beside the 0.9 m Panda: each pair 1.2 × the sum of their reaches
+    apart (neither hides the other), and each run's label — number, robot, controller — on
+    the ground in front of it."""
+    from meshcat.servers.tree import find_node
+
+    from ofsmc.viz import replay
+
+    assert replay.run_offsets([0.8, 2.3, 0.5]) == pytest.approx([0.0, 3.72, 7.08])
+    assert replay.run_offsets([0.8, 2.3], spacing=2.0) == [0.0, 2.0]
+    png = replay.label_png("1: panda · aofbsmc · 4 s")
+    assert png[:8] == b"\x89PNG\r\n\x1a\n"
+    import matplotlib.image
+
+    (tmp_path / "l.png").write_bytes(png)
+    pixels = matplotlib.image.imread(tmp_path / "l.png")[..., :3]
+    assert (pixels.max(axis=2) < 0.5).mean() > 0.01  # dark text on the white plate
+    recorder = RecordingViewer()
+    viewer = replay._visualizer(recorder)
+    runs = [results["two_link_planar"], results["panda"]]
+    replay._build_scene(viewer, runs, ghost=False, spacing=None)
+    for i in range(2):
+        assert find_node(recorder.tree, ["ofsmc", f"run{i}", "label"]).object is not None
+    one = RecordingViewer()
+    replay._build_scene(replay._visualizer(one), runs[:1], ghost=False, spacing=None)
+    assert "label" not in find_node(one.tree, ["ofsmc", "run0"])

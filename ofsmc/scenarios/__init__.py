@@ -48,18 +48,30 @@ def default_scenario(robot: str, controller: str = "aofbsmc", *, velocity: str =
 
     from ofsmc.control import ControllerSpec
 
+    short = _short_name(robot)
     if robot == "two_link_planar" and params in (None, "masses"):
         if controller == "smo-asmc":  # the paper's own SMO experiment (θ = (1, 2))
-            return replace(PAPER_SCENARIOS["fig7"], name=f"{robot}-smo-asmc",
+            return replace(PAPER_SCENARIOS["fig7"], name=f"{short}-smo-asmc",
                            description="paper settings (Figs 7–11), smo-asmc")
         base = PAPER_SCENARIOS["fig4"]
         spec = replace(base.controller, name=controller, velocity=velocity)
         if not spec.entry.adaptive:
             spec = replace(spec, theta_hat=None)  # a fixed model: the URDF's, not θ̂(0) = 0
-        return replace(base, name=f"{robot}-{spec.label}", controller=spec,
+        return replace(base, name=f"{short}-{spec.label}", controller=spec,
                        description=f"paper settings, {spec.label}")
     spec = ControllerSpec(name=controller, velocity=velocity)
     return Scenario(
-        name=f"{robot}-{spec.label}", description=f"per-robot defaults, {spec.label}",
+        name=f"{short}-{spec.label}", description=f"per-robot defaults, {spec.label}",
         robot=robot, params=params or "masses", controller=spec,
         reference=ReferenceSpec(kind="square", amplitude=None, offset=None), auto=True)
+
+
+def _short_name(robot: str) -> str:
+    """A robot's name for a scenario and its default file name: a URDF path's stem (so that
+    ``ofsmc run --robot /abs/arm.urdf`` writes ``out/arm-….npz``, not beside the URDF)."""
+    from pathlib import Path
+
+    text = str(robot)
+    if "/" in text or "\\" in text or text.lower().endswith((".urdf", ".xml")):
+        return Path(text).stem or "robot"
+    return text

@@ -274,6 +274,7 @@ def timed_chunks_many(plans: list[FusedPlan], logs: list[dict], ns: list[int], p
                 progress(int(np.minimum(k_done, n_arr).sum()), total)
     except KeyboardInterrupt as err:
         err.k_done = k_done.tolist() if m > 1 else int(k_done[0])  # type: ignore[attr-defined]
+        err.wall = time.perf_counter() - wall0  # type: ignore[attr-defined]
         raise
     return codes, k_done, time.perf_counter() - wall0
 

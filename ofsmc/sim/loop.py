@@ -33,6 +33,9 @@ from ofsmc.sim.sensors import NoiseConfig, Sensor
 __all__ = ["PATHS", "Plant", "SimConfig", "choose_path", "simulate", "simulate_many"]
 
 log = logging.getLogger(__name__)
+#: the ``extra`` of a divergence's log record (a caller that expects some, ``ofsmc paper``,
+#: filters them and says so in one line)
+DIVERGED = {"divergence": True}
 
 
 @dataclass(frozen=True)
@@ -338,7 +341,7 @@ def _interrupted(err: BaseException, dt: float) -> tuple:
     k_done = getattr(err, "k_done", 0)
     message = f"interrupted by the user at t = {k_done * dt:.4f} s"
     log.warning(message)
-    return "interrupted", message, k_done, 0.0
+    return "interrupted", message, k_done, float(getattr(err, "wall", 0.0))
 
 
 def _finish(prep: _Prepared, status: str, message: str, k_done: int, wall: float, *,
@@ -387,7 +390,9 @@ def _finish(prep: _Prepared, status: str, message: str, k_done: int, wall: float
             "noise": cfg.noise.as_dict(),
             "tau_max": tau_max,
             "wall_time": wall,
-            "real_time_factor": (max(k_done - 1, 0) * dt) / wall if wall > 0 else float("inf"),
+            # None when too little ran to time (an interrupt before the first samples)
+            "real_time_factor": ((max(k_done - 1, 0) * dt) / wall
+                                 if wall > 0 and k_done > 1 else None),
             "path": path,
             "plant": prep.plant.describe(),
             "versions": _versions(),
@@ -481,16 +486,16 @@ def _run_stepwise(plant, controller, cfg, sensor, q, v, logs, extra, progress):
                 k_done = k + 1
                 message = (f"state left the bounds (‖q‖ ≤ {qmax:g} rad, ‖q̇‖ ≤ {vmax:g} rad/s) "
                            f"or became non-finite after t = {t + dt:.4f} s")
-                log.warning("%s: %s", controller.name, message)
+                log.warning("%s: %s", controller.name, message, extra=DIVERGED)
                 break
             if progress is not None and k % every == 0:
                 progress(k, n)
     except MeasurementError as err:  # the controller refused the sample: the loop diverged
         status, k_done = "diverged", k
         message = f"the controller rejected the sample at t = {k * dt:.4f} s: {err}"
-        log.warning("%s: %s", controller.name, message)
+        log.warning("%s: %s", controller.name, message, extra=DIVERGED)
     except KeyboardInterrupt:
-        raise _Interrupted(k) from None
+        raise _Interrupted(k, time.perf_counter() - wall0) from None
     return status, message, k_done, time.perf_counter() - wall0
 
 
@@ -502,8 +507,7 @@ def _run_compiled(plant, controller, cfg, sensor, q, v, logs, extra, progress):
     try:
         code, k_done, wall = timed_chunks(plan, all_logs, cfg.samples, progress)
     except KeyboardInterrupt as err:
-        k_done = getattr(err, "k_done", 0)
-        raise _Interrupted(k_done) from None
+        raise _Interrupted(getattr(err, "k_done", 0), getattr(err, "wall", 0.0)) from None
     return _compiled_outcome(plan, controller, cfg, code, k_done, wall)
 
 
@@ -521,8 +525,9 @@ def _run_compiled_many(preps: list, progress) -> list[tuple]:
                                                 ns, progress)
     except KeyboardInterrupt as err:
         k_done = getattr(err, "k_done", [0] * len(preps))
-        return [_interrupted(_Interrupted(k), p.cfg.dt) for k, p in zip(k_done, preps,
-                                                                           strict=True)]
+        wall = getattr(err, "wall", 0.0) / max(len(preps), 1)
+        return [_interrupted(_Interrupted(k, wall), p.cfg.dt) for k, p in zip(k_done, preps,
+                                                                                 strict=True)]
     total = max(sum(ns), 1)
     out = []
     for p, (plan, _), code, k in zip(preps, setups, codes, k_done, strict=True):
@@ -568,21 +573,23 @@ def _compiled_outcome(plan, controller, cfg, code: int, k_done: int, wall: float
         message = (f"state left the bounds (‖q‖ ≤ {cfg.max_position:g} rad, ‖q̇‖ ≤ "
                    f"{cfg.max_velocity:g} rad/s) or became non-finite after t = "
                    f"{k_done * dt:.4f} s")
-        log.warning("%s: %s", controller.name, message)
+        log.warning("%s: %s", controller.name, message, extra=DIVERGED)
     elif code == 2:
         status = "diverged"
         message = (f"the controller rejected the sample at t = {k_done * dt:.4f} s: the "
                    "measurement is beyond the plausible range or the torque or θ̂ is not finite")
-        log.warning("%s: %s", controller.name, message)
+        log.warning("%s: %s", controller.name, message, extra=DIVERGED)
     if not isinstance(controller, ComputedTorqueController):
         controller.theta_hat = plan.arrays["state"]["theta"].copy()
     return status, message, k_done, wall
 
 
 class _Interrupted(KeyboardInterrupt):
-    def __init__(self, k_done: int) -> None:
+    """An interrupted loop: the samples done and the wall time they took [s]."""
+
+    def __init__(self, k_done: int, wall: float = 0.0) -> None:
         super().__init__(k_done)
-        self.k_done = k_done
+        self.k_done, self.wall = k_done, wall
 
 
 def log_bytes(samples: int, nv: int, p: int) -> int:

@@ -8,6 +8,7 @@ paths are drawn as lines. Several results are drawn side by side, offset along y
 
 from __future__ import annotations
 
+import itertools
 import logging
 import time
 from collections.abc import Sequence
@@ -173,13 +174,14 @@ def _build_scene(viewer, results: Sequence, *, ghost: bool, spacing: float | Non
 
     drawn = []
     robots = [robot_of(r) for r in results]
-    reach = max(_reach(rb) for rb in robots)
-    if spacing is None:
-        spacing = 1.5 * reach
-    _frame_camera(viewer, results, robots, spacing)
+    offsets = run_offsets([_reach(rb) for rb in robots], spacing)
+    _frame_camera(viewer, results, robots, offsets)
     for i, (res, robot) in enumerate(zip(results, robots, strict=True)):
         root = f"ofsmc/run{i}"
-        viewer[root].set_transform(tf.translation_matrix([0.0, i * spacing, 0.0]))
+        viewer[root].set_transform(tf.translation_matrix([0.0, offsets[i], 0.0]))
+        if len(results) > 1:  # which run is which: a label on the ground in front of each
+            _label(viewer, f"{root}/label", f"{i + 1}: {_run_title(res, robot)}",
+                   _reach(robot))
         empty = pin.GeometryModel()
         viz = MeshcatVisualizer(robot.model, empty, robot.visual_model)
         viz.initViewer(viewer=viewer)
@@ -264,16 +266,65 @@ def ground_grid(lo: np.ndarray, hi: np.ndarray):
     return mg.LineSegments(mg.PointsGeometry(pts), mg.LineBasicMaterial(color=GRID_COLOR))
 
 
-def _frame_camera(viewer, results, robots, spacing: float) -> None:
+def run_offsets(reaches, spacing: float | None = None) -> list[float]:
+    """The y [m] of each run's base: neighbours ``1.2 (reach_i + reach_j)`` apart, so that a
+    small arm beside a large one is neither hidden nor overlapped (``spacing``: uniform)."""
+    out = [0.0]
+    for a, b in itertools.pairwise(reaches):
+        out.append(out[-1] + (spacing if spacing is not None else 1.2 * (a + b)))
+    return out
+
+
+def _run_title(res, robot) -> str:
+    meta = res.meta
+    status = res.status if res.status != "ok" else f"{res.t_end:g} s"
+    return f"{robot.name} · {meta.get('controller', '?')} · {status}"
+
+
+def label_png(text: str) -> bytes:
+    """``text`` drawn dark on white as a PNG (matplotlib; meshcat has no text geometry)."""
+    import io
+
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(0.12 * max(8, len(text)), 0.5), dpi=100)
+    fig.text(0.5, 0.5, text, ha="center", va="center", fontsize=16, color="#202020")
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", facecolor="white")
+    return buf.getvalue()
+
+
+def _label(viewer, path: str, text: str, reach: float) -> None:
+    """A flat plate with ``text`` on the ground in front of a run (towards the camera)."""
+    import meshcat.geometry as mg
+    import meshcat.transformations as tf
+
+    width = max(0.8, 1.2 * reach)
+    height = width * 0.5 / (0.12 * max(8, len(text)))
+    texture = mg.ImageTexture(image=mg.PngImage(label_png(text)))
+    # the box's +z face carries the image with its width along the box's x: turned a
+    # quarter about z, the text runs along +y (left to right from the camera at +x, −y)
+    viewer[path].set_object(mg.Box([width, height, 1e-3]),
+                            mg.MeshBasicMaterial(map=texture))
+    # on the ground in front of the base
+    viewer[path].set_transform(tf.translation_matrix([1.1 * reach, 0.0, 0.002])
+                               @ tf.rotation_matrix(np.pi / 2, [0, 0, 1]))
+
+
+def _frame_camera(viewer, results, robots, offsets) -> None:
     """Aim the camera at the volume the motion sweeps and put the grid under the bases."""
     import meshcat.transformations as tf
 
     pts = []
     for i, (res, robot) in enumerate(zip(results, robots, strict=True)):
-        offset = np.array([0.0, i * spacing, 0.0])
+        offset = np.array([0.0, offsets[i], 0.0])
         for key in ("q", "q_d"):
             if key in res.signals:
                 pts.append(swept_points(robot, res.signals[key]) + offset)
+        if len(results) > 1:  # its label, on the ground in front
+            reach = _reach(robot)
+            pts.append(offset + np.array([[1.3 * reach, -0.5 * reach, 0.0],
+                                          [1.3 * reach, 0.5 * reach, 0.0]]))
     target, position = camera_pose(np.vstack(pts))
     # three.js aims the camera at the world origin whatever its parent frame: move the scene
     # (robots, grid, axes) so that the swept volume's centre sits there instead
@@ -371,7 +422,8 @@ def write_html(results, path: str | Path, *, fps: float = 30.0, speed: float = 1
         fps: display frame rate [1/s]; the run is downsampled to it.
         speed: playback speed (2 plays twice as fast as real time).
         ghost: draw the translucent robot following the desired trajectory.
-        spacing: distance between robots [m] (default from the robot's reach).
+        spacing: distance between robots [m] (default: each pair 1.2 × the sum of their
+            reaches, :func:`run_offsets`; several runs are labelled on the ground).
     """
     results = _as_list(results)
     _check_rates(fps, speed)
