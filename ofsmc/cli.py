@@ -106,6 +106,9 @@ def get_argument_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="out/paper", help="output folder (default out/paper)")
     p.add_argument("--duration", type=float, help="shorten every run [s] (default: 20 s)")
     p.add_argument("--no-results", action="store_true", help="do not save the result files")
+    p.add_argument("--workers", type=int, default=None,
+                   help="processes running the scenarios side by side (default: 2, or 1 on a "
+                   "single core)")
     p.set_defaults(func=cmd_paper)
 
     p = sub.add_parser("replay", help="replay result files in meshcat (live, or --html)")
@@ -451,10 +454,18 @@ def cmd_paper(args: argparse.Namespace) -> int:
     from ofsmc._files import check_writable
 
     check_writable(Path(args.out) / "claims.json", what="--out")
+    import os
+
+    workers = args.workers if args.workers is not None else min(2, os.cpu_count() or 1)
+    if workers < 1:
+        raise ConfigError(f"--workers {workers}: expected a whole number ≥ 1")
     statuses: dict[str, tuple[str, float]] = {}
+    members = [0]  # ensemble members that escaped besides the runs themselves
 
     def report_and_note(name: str, res, seconds: float) -> None:
         statuses[name] = (res.status, res.t_end)
+        ens = res.meta.get("ensemble") or {}
+        members[0] += sum(s == "diverged" for s in ens.get("status", [])[1:])
         report(name, res, seconds)
 
     # the claims measure escapes (the SMO's printed readings, the paper's ε = 0.05): their
@@ -463,7 +474,7 @@ def cmd_paper(args: argparse.Namespace) -> int:
     logging.getLogger("ofsmc.sim.loop").addFilter(quiet)  # where the records are made
     try:
         out = write_paper(args.out, duration=args.duration, save_results=not args.no_results,
-                          report=report_and_note)
+                          report=report_and_note, workers=workers)
     except KeyboardInterrupt:
         from ofsmc._signals import exit_code
 
@@ -483,7 +494,7 @@ def cmd_paper(args: argparse.Namespace) -> int:
     escaped = [f"{n} ({t:.3f} s)" for n, (st, t) in statuses.items() if st == "diverged"]
     if escaped:
         print(f"\n{len(escaped)} runs escaped, as the claims that measure them expect "
-              f"(ensemble members: {quiet.dropped - len(escaped)} more): {', '.join(escaped)}")
+              f"(and {members[0]} members of their ensembles): {', '.join(escaped)}")
     print(f"\nclaims ({args.out}/claims.json, claims.md):")
     for c in out["claims"]:
         verdict = "holds" if c.holds else "MARGINAL" if c.marginal else "DOES NOT HOLD"
@@ -499,17 +510,11 @@ def cmd_paper(args: argparse.Namespace) -> int:
 
 
 class _DropDivergences(logging.Filter):
-    """Drops the log records of divergences (:data:`ofsmc.sim.loop.DIVERGED`), counting them."""
-
-    def __init__(self) -> None:
-        super().__init__()
-        self.dropped = 0
+    """Drops the log records of divergences (:data:`ofsmc.sim.loop.DIVERGED`); the forked
+    workers of ``ofsmc paper`` inherit it."""
 
     def filter(self, record: logging.LogRecord) -> bool:
-        if getattr(record, "divergence", False):
-            self.dropped += 1
-            return False
-        return True
+        return not getattr(record, "divergence", False)
 
 
 def cmd_replay(args: argparse.Namespace) -> int:

@@ -20,7 +20,7 @@ from ofsmc.scenarios.reproduce import run_paper_scenarios
 def runs():
     """8 s runs, but the marginal ones whole (20 s) and as ensembles: their verdicts are the
     paper's and every CPU's."""
-    return run_paper_scenarios(duration=8.0, full=MARGINAL)
+    return run_paper_scenarios(duration=8.0, full=MARGINAL, workers=2)
 
 
 @pytest.fixture(scope="module")
@@ -215,3 +215,15 @@ def test_the_verdicts_are_the_same_with_kernels_for_a_generic_cpu(claims, tmp_pa
     generic = json.loads(out.stdout.strip().splitlines()[-1])
     host = {cid: [c.holds, c.marginal] for cid, c in claims.items()}
     assert generic == host
+
+
+def test_the_paper_on_two_workers_gives_the_same_arrays() -> None:
+    """The scenarios side by side in forked workers: every run bit-identical to one process's,
+    returned in the claims' order."""
+    one = run_paper_scenarios(duration=0.3, ensembles=False)
+    two = run_paper_scenarios(duration=0.3, ensembles=False, workers=2)
+    assert list(two) == list(one)
+    for name, res in one.items():
+        assert two[name].status == res.status and two[name].t_end == res.t_end
+        for key, arr in res.signals.items():
+            assert np.array_equal(two[name].signals[key], arr, equal_nan=True), (name, key)

@@ -16,6 +16,8 @@ from pathlib import Path
 from typing import Any
 
 from ofsmc._files import atomic_write
+from ofsmc._pool import fork_pool
+from ofsmc._pool import worker_init as _worker_init
 from ofsmc.bench.sweep import BenchRow, run_batch, run_row
 from ofsmc.errors import ConfigError, OfsmcError
 
@@ -107,49 +109,6 @@ def _row_problem(row: BenchRow, value: Any) -> str:
     return ""
 
 
-def _worker_init() -> None:
-    """A worker process: one OpenBLAS thread (2 cores, many processes); Ctrl-C is the parent's
-    to handle (it stops the pool); and the worker dies with its parent, even after SIGKILL."""
-    import signal
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)  # the pool's terminate() must end the worker
-    _die_with_parent()
-    os.environ["OPENBLAS_NUM_THREADS"] = "1"
-    try:
-        from threadpoolctl import threadpool_limits
-
-        threadpool_limits(1)
-    except ImportError:  # pragma: no cover - threadpoolctl is a dependency
-        pass
-
-
-def _die_with_parent() -> None:
-    """Linux: ask the kernel to SIGKILL this process when its parent dies
-    (``prctl(PR_SET_PDEATHSIG)``); everywhere: a watchdog thread that exits when the parent
-    process is gone (re-parented), checked every 0.5 s."""
-    import threading
-    import time
-
-    parent = os.getppid()
-    try:
-        import ctypes
-        import signal
-
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG = 1
-    except (OSError, AttributeError):  # pragma: no cover - not Linux
-        pass
-
-    def watch() -> None:
-        while True:
-            time.sleep(0.5)
-            if os.getppid() != parent:
-                os._exit(1)
-
-    threading.Thread(target=watch, daemon=True, name="ofsmc-parent-watch").start()
-
-
 def run_rows(rows: Sequence[BenchRow], *, executor: str = "local", workers: int = 1,
              scheduler: str | None = None, cache: RowCache | None = None,
              progress: Callable[[int, int, dict[str, Any]], None] | None = None,
@@ -223,11 +182,8 @@ def _run_processes(rows, todo, workers, finish) -> None:
     """A pool of ``workers`` processes fed batches of one robot's rows; on Ctrl-C (or any
     error) the workers are terminated at once: the rows they were running are not results and
     are not cached."""
-    import multiprocessing
-
-    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     _preload(rows[todo[0]])
-    pool = multiprocessing.get_context("fork").Pool(workers, initializer=_worker_init)
+    pool = fork_pool(workers)
     work = [(b, [rows[i] for i in b]) for b in batches(rows, todo, workers)]
     try:
         for index, values in pool.imap_unordered(_indexed_batch, work):

@@ -160,7 +160,8 @@ def smo_figure(res, which: str, path: str | Path, title: str) -> Path:
 
 
 def write_paper(out: str | Path, *, duration: float | None = None, save_results: bool = True,
-                report: Callable[[str, Any, float], None] | None = None) -> dict[str, Any]:
+                report: Callable[[str, Any, float], None] | None = None,
+                workers: int = 1) -> dict[str, Any]:
     """Write ``fig1.png`` … ``fig11.png``, ``eps.png`` (the ε = 0.05 finding), ``claims.json``,
     ``claims.md`` (and the result files)
     to ``out``; return ``{"figures": [...], "claims": [...], "runs": {...}}``."""
@@ -170,7 +171,7 @@ def write_paper(out: str | Path, *, duration: float | None = None, save_results:
         res.save(out / "runs" / f"{name}.npz")
 
     runs = run_paper_scenarios(duration=duration, report=report,
-                               keep=keep if save_results else None)
+                               keep=keep if save_results else None, workers=workers)
     stopped = [name for name, res in runs.items() if res.status == "interrupted"]
     if stopped:  # never draw or judge from a truncated run
         raise KeyboardInterrupt(f"{stopped[0]} was interrupted")
