@@ -174,3 +174,20 @@ def test_factory_passes_the_smo_options() -> None:
     spec = ControllerSpec(name="smo-asmc", smo_switch=15.0, smo_reconstruct=False)
     ctl = make_controller(spec, robot, FilteredSquareWave(2), 1e-3)
     assert ctl.switching_gain == 15.0 and not ctl.reconstruct
+
+
+@pytest.mark.parametrize("name", ["two_link_planar", "three_link_planar_vertical", "ur5"])
+def test_w_on_the_compiled_tree_is_the_regressors(name) -> None:
+    """W = −(M̂Λ + Ĉ(q, q̇_r) + 𝒦) from the compiled tree equals the regressor's, for a
+    θ̂ that is not physical (a negative mass) too."""
+    robot = get_robot(name, "masses")
+    ctl = SMOAdaptiveController(robot, FilteredSquareWave(robot.nv), 1e-3,
+                                k_feedback=np.linspace(5, 9, robot.nv), lam=0.5)
+    rng = np.random.default_rng(3)
+    assert ctl._compiled_tree() is not None
+    for scale in (1.0, -0.7):
+        ctl.theta_hat = scale * robot.theta * rng.uniform(0.5, 1.5, robot.theta.size)
+        for _ in range(3):
+            q, vr = robot.random_configuration(rng), rng.standard_normal(robot.nv)
+            W, ref = ctl.W(q, vr), ctl.W_regressor(q, vr)
+            np.testing.assert_allclose(W, ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())

@@ -91,9 +91,48 @@ class SMOAdaptiveController(Controller):
         self.theta_hat = self.theta0.copy()
 
     def W(self, q: FloatArray, vr: FloatArray) -> FloatArray:
-        """−(M̂(q)Λ + Ĉ(q, q̇_r) + 𝒦), column by column through the regressor and θ̂
-        (``Y(q, 0, 0, e_j)θ̂ − Y(q, 0, 0, 0)θ̂ = M̂ e_j``, ``Y(q, q̇_r, e_j, 0)θ̂ −
-        Y(q, q̇_r, 0, 0)θ̂ = Ĉ(q, q̇_r) e_j``; friction columns cancel in the differences)."""
+        """−(M̂(q)Λ + Ĉ(q, q̇_r) + 𝒦) with M̂, Ĉ of π̂ = π(θ̂) (linear in π, so θ̂ need not be
+        physical): on the robot's compiled tree, M̂ by the composite-rigid-body pass and Ĉ's
+        columns ``Ĉ(q, q̇_r) e_j`` by gravity-free Slotine–Li passes; where the tree does not
+        compile or θ adapts the armature, through the regressor (:meth:`W_regressor`, the
+        reference it is tested against)."""
+        tree = self._compiled_tree()
+        if tree is None:
+            return self.W_regressor(q, vr)
+        from ofsmc.dynamics.tree import mass_matrix_kin, slotine_li_kin
+
+        n = self.robot.nv
+        pi = self.robot.parameterization.pi(self.theta_hat)
+        head = tree._at(q)
+        M = np.empty((n, n))
+        mass_matrix_kin(*head, pi, tree.armature, M)
+        W = np.empty((n, n))
+        col, z, g0 = np.empty(n), self._zero, self._g0
+        for j in range(n):
+            slotine_li_kin(*head, pi, g0, vr, self._eye[j], z, col)
+            W[:, j] = -(M[:, j] * self.lam[j] + col)
+        W -= np.diag(self._kfb)
+        return W
+
+    def _compiled_tree(self):
+        tree = self.__dict__.get("_tree")
+        if tree is None:
+            from ofsmc.dynamics import TreeUnsupported
+
+            tree = False
+            if "armature" not in self.robot.parameterization.joint_terms:
+                try:
+                    tree = self.robot.compiled_tree()
+                except TreeUnsupported:  # a joint the tree does not know: the regressor form
+                    tree = False
+            self.__dict__["_tree"] = tree
+            self._g0 = np.zeros(3)
+        return tree or None
+
+    def W_regressor(self, q: FloatArray, vr: FloatArray) -> FloatArray:
+        """W column by column through the regressor and θ̂ (``Y(q, 0, 0, e_j)θ̂ − Y(q, 0, 0,
+        0)θ̂ = M̂ e_j``, ``Y(q, q̇_r, e_j, 0)θ̂ − Y(q, q̇_r, 0, 0)θ̂ = Ĉ(q, q̇_r) e_j``; friction
+        columns cancel in the differences)."""
         r, th, z = self.robot, self.theta_hat, self._zero
 
         def torque(v, vr_, ar):
