@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import os
 
-__all__ = ["die_with_parent", "fork_pool", "worker_init"]
+__all__ = ["die_with_parent", "fork_pool", "run_in_pool", "worker_init"]
 
 
 def fork_pool(workers: int):
@@ -15,6 +15,23 @@ def fork_pool(workers: int):
 
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     return multiprocessing.get_context("fork").Pool(workers, initializer=worker_init)
+
+
+def run_in_pool(func, items, workers: int, each) -> None:
+    """``func`` over ``items`` in a :func:`fork_pool` of ``workers``, ``each(value)`` in this
+    process as each ends (in the order they end). On Ctrl-C, an error, or one that ``each``
+    raises, the workers are terminated at once (what they were running is lost, what had
+    ended is the caller's)."""
+    pool = fork_pool(workers)
+    try:
+        for value in pool.imap_unordered(func, items):
+            each(value)
+        pool.close()
+    except BaseException:
+        pool.terminate()
+        raise
+    finally:
+        pool.join()
 
 
 def worker_init() -> None:

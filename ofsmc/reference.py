@@ -376,14 +376,6 @@ class FourierSeries(Reference):
         Q, QD, QDD = self.sample(np.array([float(t)]))
         return Q[0], QD[0], QDD[0]
 
-    @staticmethod
-    def speed_per_amplitude(nv: int, frequency: float) -> FloatArray:
-        """Per joint, the bound ``|q̇_d,i| ≤ A_i · mean_k ω_ik`` divided by ``A_i`` [1/s] (the
-        sines peak together at worst): an amplitude below ``v / this`` keeps ``|q̇_d| ≤ v``."""
-        w = 2 * np.pi * frequency * np.asarray(EXCITING_MULTIPLES)[None, :] * (
-            1 + 0.13 * np.arange(nv)[:, None])
-        return w.mean(axis=1)
-
     def sample(self, times: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
         t = np.asarray(times, dtype=float)[:, None, None]
         w = self._w[None]

@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from ofsmc._files import atomic_write
-from ofsmc._pool import fork_pool
+from ofsmc._pool import run_in_pool
 from ofsmc._pool import worker_init as _worker_init
 from ofsmc.bench.sweep import BenchRow, run_batch, run_row
 from ofsmc.errors import ConfigError, OfsmcError
@@ -183,18 +183,14 @@ def _run_processes(rows, todo, workers, finish) -> None:
     error) the workers are terminated at once: the rows they were running are not results and
     are not cached."""
     _preload(rows[todo[0]])
-    pool = fork_pool(workers)
     work = [(b, [rows[i] for i in b]) for b in batches(rows, todo, workers)]
-    try:
-        for index, values in pool.imap_unordered(_indexed_batch, work):
-            for i, value in zip(index, values, strict=False):
-                finish(i, value)
-        pool.close()
-    except BaseException:
-        pool.terminate()
-        raise
-    finally:
-        pool.join()
+
+    def each(done) -> None:
+        index, values = done
+        for i, value in zip(index, values, strict=False):
+            finish(i, value)
+
+    run_in_pool(_indexed_batch, work, workers, each)
 
 
 def _preload(row: BenchRow) -> None:

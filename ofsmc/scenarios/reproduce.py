@@ -87,20 +87,16 @@ def _run_in_pool(tasks, workers: int, finish) -> None:
     """The tasks in a fork pool of ``workers`` (kernels loaded first, so the workers inherit
     them), the longest first; ``finish`` as each ends. A Ctrl-C terminates the workers: what
     they were running is not a result, what had finished is kept."""
-    from ofsmc._pool import fork_pool
+    from ofsmc._pool import run_in_pool
 
     run_scenario(replace(PAPER_SCENARIOS["fig4"], sim=replace(PAPER_SCENARIOS["fig4"].sim,
                                                                duration=0.002)))
     order = sorted(tasks, key=lambda t: -_COST.get(t[0], 1))
-    pool = fork_pool(workers)
-    try:
-        for name, res, seconds, cut in pool.imap_unordered(_paper_task, order):
-            finish(name, res, seconds)
-            if cut or res.status == "interrupted":
-                raise KeyboardInterrupt(f"{name} was interrupted")
-        pool.close()
-    except BaseException:
-        pool.terminate()
-        raise
-    finally:
-        pool.join()
+
+    def each(value) -> None:
+        name, res, seconds, cut = value
+        finish(name, res, seconds)
+        if cut or res.status == "interrupted":
+            raise KeyboardInterrupt(f"{name} was interrupted")
+
+    run_in_pool(_paper_task, order, workers, each)
