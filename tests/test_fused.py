@@ -260,3 +260,32 @@ def test_a_batch_in_one_compiled_call_gives_each_run_alone(monkeypatch) -> None:
         assert a.signals.keys() == b.signals.keys()
         for key in a.signals:
             np.testing.assert_array_equal(a.signals[key], b.signals[key], err_msg=key)
+
+
+@pytest.mark.parametrize("scenario", ["fig4", "fig6-model-4"])
+def test_both_paths_start_every_observer_at_the_same_state(scenario) -> None:
+    """q0 ≠ q_d(0): the linear observer (9) and the model-based one (26) start at ê(0) =
+    q0 − q_d(0) on the fused loop as on the Pinocchio path (the fused loop once started (26)
+    at ê = 0: torques hundreds of N·m apart)."""
+    from ofsmc.scenarios import PAPER_SCENARIOS, override, run_scenario
+
+    scn = override(override(PAPER_SCENARIOS[scenario], "sim.duration", "0.2"), "sim.q0",
+                   "0.3,-0.2")
+    fused = run_scenario(scn, design=False)
+    ref = run_scenario(override(scn, "sim.path", "pinocchio"), design=False)
+    assert (fused.meta["path"], ref.meta["path"]) == ("compiled", "pinocchio")
+    np.testing.assert_allclose(fused.signals["q_hat"][0], ref.signals["q_hat"][0], atol=1e-12)
+    np.testing.assert_allclose(fused.signals["q_hat"][0], [0.3, -0.2], atol=1e-12)
+    for key in ("q", "tau_cmd"):
+        np.testing.assert_allclose(fused.signals[key], ref.signals[key], rtol=1e-8, atol=1e-8)
+
+
+def test_a_run_at_another_period_than_the_controllers_is_refused() -> None:
+    from ofsmc.errors import ConfigError
+    from ofsmc.scenarios import PAPER_SCENARIOS, build
+    from ofsmc.sim import SimConfig, simulate
+
+    plant, ctl, _ = build(PAPER_SCENARIOS["fig4"])
+    with pytest.raises(ConfigError, match=r"built for dt=0.001 s but the run's SimConfig has "
+                                          r"dt=0.002 s"):
+        simulate(plant, ctl, SimConfig(duration=0.1, dt=2e-3))

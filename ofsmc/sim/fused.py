@@ -177,7 +177,7 @@ def plan_fused(plant, controller, cfg, sensor, q0, v0) -> FusedPlan:
           "buf": np.zeros((a["delay"] + 1, nv)), "flags": np.zeros(4, dtype=np.int64)}
     ref0 = (a["QD"][0], a["QDD"][0])
     v_obs0 = ref0[1].copy() if cfg.v0 is None else v0.copy()
-    if a["vel"] == 2:
+    if a["vel"] in (2, 4):  # the linear observer (9) and the model-based one (26): ê(0)
         st["x"] = np.concatenate([q0 - ref0[0], v_obs0 - ref0[1]])
     st["z1"] = v_obs0.copy()
     st["vd0"] = v_obs0.copy()

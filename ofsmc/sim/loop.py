@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import functools
 import logging
+import math
 import time
 from collections.abc import Callable
 from contextlib import contextmanager
@@ -291,6 +292,12 @@ def _prepare(plant_robot, controller: Controller, cfg: SimConfig, meta: dict | N
     from ofsmc._signals import raise_if_interrupted
 
     raise_if_interrupted("the simulation")  # a Ctrl-C swallowed by a library stops here
+    if not math.isclose(float(controller.dt), float(cfg.dt), rel_tol=1e-12, abs_tol=0.0):
+        # the period is the controller's (its observer and adaptation are discretized at
+        # it): a loop at another period would run a different controller silently
+        raise ConfigError(f"the controller was built for dt={controller.dt:g} s but the run's "
+                          f"SimConfig has dt={cfg.dt:g} s: build it with the run's period (or "
+                          "run at its own)")
     nv = plant_robot.nv
     if controller.robot.nv != nv:
         raise ShapeError(f"controller has {controller.robot.nv} joints, plant has {nv}")
