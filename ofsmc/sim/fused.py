@@ -13,9 +13,10 @@ are the same compiled functions the real-time :meth:`Controller.step
 calls), and they are checked against Pinocchio when the loop is built.
 
 Which controllers run here: :func:`fused_support` says, with the reason when not. The sliding-
-mode observer's controller (27)–(28) stays on the Pinocchio path: its W is rebuilt from θ̂
-through n + 2 regressor evaluations every sample, and it is the paper's two-link comparison, not
-a sweep's workhorse. The model-based observer (26) runs here, on its own model's compiled tree.
+mode observer's controller (27)–(28) stays on the Pinocchio path (its step is Python around
+compiled parts: W from the compiled tree, :meth:`~ofsmc.control.SMOAdaptiveController.W`); it
+is the paper's two-link comparison, not a sweep's workhorse. The model-based observer (26) runs
+here, on its own model's compiled tree.
 """
 
 from __future__ import annotations
