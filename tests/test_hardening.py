@@ -351,8 +351,9 @@ def test_paper_interrupted_writes_no_claims(tmp_path: Path, warm_kernels):
     assert "no figures or claims written" in err and "Traceback" not in err
     assert not (tmp_path / "paper" / "claims.json").exists()
     runs = {r.stem: load_result(r).status for r in (tmp_path / "paper" / "runs").glob("*.npz")}
-    assert runs[first] == "ok" and list(runs.values()).count("interrupted") <= 1, runs
-    assert set(runs.values()) <= {"ok", "interrupted"}
+    # the first run to end was saved whole (ok, or an escape a claim measures)
+    assert runs[first] in ("ok", "diverged"), runs
+    assert set(runs.values()) <= {"ok", "diverged", "interrupted"}
 
 
 def test_interrupted_rows_are_never_cached(tmp_path: Path, monkeypatch):

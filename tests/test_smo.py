@@ -191,3 +191,23 @@ def test_w_on_the_compiled_tree_is_the_regressors(name) -> None:
             q, vr = robot.random_configuration(rng), rng.standard_normal(robot.nv)
             W, ref = ctl.W(q, vr), ctl.W_regressor(q, vr)
             np.testing.assert_allclose(W, ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
+
+
+def test_the_compiled_law_is_the_regressors_sample_by_sample() -> None:
+    """SMO-ASMC's torque, observer and adaptation on the compiled tree (Slotine–Li pass,
+    Yᵀs pass) against the regressor form, fed the same measurements of a recorded run."""
+    from ofsmc.scenarios import build, override, run_scenario
+
+    scn = override(PAPER_SCENARIOS["fig7"], "sim.duration", "0.4")
+    rec = run_scenario(scn, design=False)
+    _, fast, _ = build(scn)
+    _, slow, _ = build(scn)
+    slow._fast_tree = lambda: None  # the regressor form
+    assert fast._fast_tree() is not None
+    q0 = rec.signals["q_meas"][0]
+    for ctl in (fast, slow):
+        ctl.reset(q0)
+    for k, (t, q) in enumerate(zip(rec.t, rec.signals["q_meas"], strict=True)):
+        a, b = fast.step(t, q), slow.step(t, q)
+        np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-10, err_msg=f"sample {k}")
+        np.testing.assert_allclose(fast.theta_hat, slow.theta_hat, rtol=1e-12, atol=1e-13)

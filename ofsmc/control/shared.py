@@ -149,6 +149,13 @@ class GradientAdaptation:
                                 out)
         return out
 
+    def step_g(self, theta: FloatArray, g: FloatArray, dt: float) -> FloatArray:
+        """One step given ``g = Yᵀ S`` (formed without Y, e.g. on the compiled tree)."""
+        out = np.empty_like(theta)
+        kernels.adaptation_update(theta, np.ascontiguousarray(g, dtype=float), self.gamma,
+                                  *self._box[:5], dt, *self._box[5:], out)
+        return out
+
     def start(self, theta0: FloatArray) -> None:
         """Check θ̂(0) for this law (any value suits the gradient law)."""
 

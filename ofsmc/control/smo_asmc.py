@@ -154,6 +154,8 @@ class SMOAdaptiveController(Controller):
         q2 = v  # the observer's velocity estimate
         s_hat, vr, ar, w1, w2 = (np.empty(n) for _ in range(5))
         kernels.sliding_pre(q_meas, q2, qd, qd_d, qdd_d, self.lam, s_hat, vr, ar, w1, w2)
+        if self._fast_tree() is not None:
+            return self._control_compiled(q_meas, q2, s_hat, vr, ar)
         Y, known = self.robot.regressor_and_known(q_meas, q2, vr, ar)
         tau = np.empty(n)
         kernels.smc_torque(Y, self.theta_hat, known, s_hat, self._kfb, self._no_switch,
@@ -171,4 +173,43 @@ class SMOAdaptiveController(Controller):
         self.signals["S"] = s_hat
         self.signals["theta_hat"] = self.theta_hat
         self.theta_hat = self.adaptation.step(self.theta_hat, Y_adapt, s_adapt, self.dt)
+        return tau
+
+    def _fast_tree(self):
+        """The compiled tree when the whole law can run on it (θ without joint terms: their
+        regressor columns are not the tree's), else ``None``."""
+        if self.robot.parameterization.joint_terms:
+            return None
+        return self._compiled_tree()
+
+    def _control_compiled(self, q_meas: FloatArray, q2: FloatArray, s_hat: FloatArray,
+                          vr: FloatArray, ar: FloatArray) -> FloatArray:
+        """(28) and its adaptation on the compiled tree, with π̂ = π(θ̂): the model torque
+        ``Y θ̂ + known`` by one Slotine–Li pass (plus the known armature), ``Yᵀ s`` of the
+        adaptation by the regressor-transpose pass (``Y_θᵀ s = Pᵀ Y_πᵀ s``) — the regressor
+        form's numbers to rounding (tested)."""
+        from ofsmc.dynamics.tree import regressor_transpose_kin, slotine_li_kin
+
+        tree, smo, n = self._fast_tree(), self.smo, q_meas.size
+        par = self.robot.parameterization
+        head = tree._at(q_meas)
+        model = np.empty(n)
+        slotine_li_kin(*head, par.pi(self.theta_hat), tree.gravity, q2, vr, ar, model)
+        model += tree.armature * ar
+        tau = np.empty(n)
+        kernels.smc_feedback(model, s_hat, self._kfb, self._no_switch, self._ones, tau)
+        if self.switching_gain:
+            tau -= self.switching_gain * np.sign(s_hat)
+        smo.set_model(self.W(q_meas, vr), s_hat)
+        sgn = smo.sgn
+        lam1o = smo.config.lambda1o
+        if self.reconstruct:
+            ar_adapt, s_adapt = ar + lam1o * self.lam * sgn, s_hat - lam1o * sgn
+        else:
+            ar_adapt, s_adapt = ar, s_hat
+        g_pi = np.empty(10 * n)
+        regressor_transpose_kin(*head, tree.gravity, q2, vr, ar_adapt, s_adapt, g_pi)
+        self.signals["S"] = s_hat
+        self.signals["theta_hat"] = self.theta_hat
+        self.theta_hat = self.adaptation.step_g(self.theta_hat, par.P.T @ g_pi, self.dt)
         return tau
