@@ -99,11 +99,14 @@ class SMOAdaptiveController(Controller):
         tree = self._compiled_tree()
         if tree is None:
             return self.W_regressor(q, vr)
+        return self._W_on(tree, tree._at(q), self.robot.parameterization.pi(self.theta_hat),
+                          vr)
+
+    def _W_on(self, tree, head, pi, vr):
+        """W on the tree's joint transforms ``head`` at q, with parameters ``pi``."""
         from ofsmc.dynamics.tree import mass_matrix_kin, slotine_li_kin
 
         n = self.robot.nv
-        pi = self.robot.parameterization.pi(self.theta_hat)
-        head = tree._at(q)
         M = np.empty((n, n))
         mass_matrix_kin(*head, pi, tree.armature, M)
         W = np.empty((n, n))
@@ -193,14 +196,15 @@ class SMOAdaptiveController(Controller):
         tree, smo, n = self._fast_tree(), self.smo, q_meas.size
         par = self.robot.parameterization
         head = tree._at(q_meas)
+        pi = par.pi0 + par.P @ self.theta_hat[: par.inertial_size]  # θ̂ is checked already
         model = np.empty(n)
-        slotine_li_kin(*head, par.pi(self.theta_hat), tree.gravity, q2, vr, ar, model)
+        slotine_li_kin(*head, pi, tree.gravity, q2, vr, ar, model)
         model += tree.armature * ar
         tau = np.empty(n)
         kernels.smc_feedback(model, s_hat, self._kfb, self._no_switch, self._ones, tau)
         if self.switching_gain:
             tau -= self.switching_gain * np.sign(s_hat)
-        smo.set_model(self.W(q_meas, vr), s_hat)
+        smo.set_model(self._W_on(tree, head, pi, vr), s_hat)
         sgn = smo.sgn
         lam1o = smo.config.lambda1o
         if self.reconstruct:
