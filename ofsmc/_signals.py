@@ -8,12 +8,14 @@ thread is never interrupted by a signal anyway).
 from __future__ import annotations
 
 import logging
+import os
 import signal
 import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 
-__all__ = ["deferred_interrupts", "exit_code", "raise_if_interrupted", "terminate_as_interrupt"]
+__all__ = ["deferred_interrupts", "exit_code", "handled_interrupt", "pending_interrupt",
+           "raise_if_interrupted", "terminate_as_interrupt"]
 
 log = logging.getLogger(__name__)
 
@@ -40,20 +42,36 @@ def _raise_interrupt(signum, frame) -> None:
     if _raised_at and now - _raised_at[-1] < SETTLE:
         return
     _raised_at.append(now)
-    if _in_finalizer(frame):  # raised there it would be printed ("Exception ignored in
-        return  # __del__") and lost: the next raise_if_interrupted() raises it instead
+    if _swallowed_there(frame):  # raised there it would be printed ("Exception ignored in
+        return  # ...") and lost: the next raise_if_interrupted() raises it instead
     raise KeyboardInterrupt(signal.Signals(signum).name)
 
 
-def _in_finalizer(frame) -> bool:
-    """Whether the interrupted code runs in a ``__del__`` (e.g. llvmlite's, while numba
-    compiles), where Python prints and swallows any exception."""
+_COMPILER = (f"{os.sep}llvmlite{os.sep}", f"{os.sep}numba{os.sep}")
+
+
+def _swallowed_there(frame) -> bool:
+    """Whether an exception raised in the interrupted code would be printed and swallowed:
+    a ``__del__``, or numba compiling (llvmlite's ctypes callbacks and finalizers, where
+    Python reports an exception as "ignored" and goes on)."""
     depth = 0
-    while frame is not None and depth < 12:
-        if frame.f_code.co_name == "__del__":
+    while frame is not None and depth < 64:
+        code = frame.f_code
+        if code.co_name == "__del__" or any(p in code.co_filename for p in _COMPILER):
             return True
         frame, depth = frame.f_back, depth + 1
     return False
+
+
+def pending_interrupt() -> bool:
+    """Whether a signal interrupted this command and was not handled (raised where it would
+    be swallowed, and no checkpoint came after)."""
+    return bool(_raised_at)
+
+
+def handled_interrupt() -> None:
+    """The command handled its interrupt as its normal end (a live replay stopped by Ctrl-C)."""
+    _raised_at.clear()
 
 
 def _note_sigint(signum, frame) -> None:

@@ -535,6 +535,9 @@ def cmd_replay(args: argparse.Namespace) -> int:
         replay_live(results, fps=args.fps, speed=args.speed, ghost=not args.no_ghost,
                     loops=args.loops if args.loops > 0 else 10**9, on_url=show)
     except KeyboardInterrupt:
+        from ofsmc._signals import handled_interrupt
+
+        handled_interrupt()  # Ctrl-C is how a live replay ends
         print("stopped")
     return 0
 
@@ -845,9 +848,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             if args.command not in ("robots", "controllers"):
                 _preload()
             try:
-                return int(args.func(args))
+                code = int(args.func(args))
             finally:
                 _TICKER.stop()
+            from ofsmc._signals import pending_interrupt
+
+            if pending_interrupt() and code == 0:  # one came while numba compiled and no
+                raise KeyboardInterrupt  # checkpoint followed: the command still says so
+            return code
     except OfsmcError as err:
         print(f"ofsmc: error: {err}", file=sys.stderr)
         return 2
