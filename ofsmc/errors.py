@@ -8,10 +8,13 @@ __all__ = [
     "MeasurementError",
     "OfsmcError",
     "OutputError",
+    "PlantMismatchError",
+    "ReplayError",
     "ResultFileError",
     "RobotLoadError",
     "RobotModelError",
     "ShapeError",
+    "TreeUnsupported",
 ]
 
 
@@ -52,3 +55,16 @@ class ResultFileError(OfsmcError, ValueError):
 class IdentificationError(OfsmcError, ValueError):
     """The data cannot identify what was asked (wrong robot, too few samples, not excited,
     outliers, a log that diverged) or a parameters file is not of this robot."""
+
+
+class PlantMismatchError(OfsmcError, ValueError):
+    """MuJoCo's reading of the URDF does not give Pinocchio's dynamics."""
+
+
+class ReplayError(OfsmcError, RuntimeError):
+    """The replay cannot be built (meshcat missing, robot not found, ...)."""
+
+
+class TreeUnsupported(OfsmcError, NotImplementedError):
+    """The model has a joint the compiled tree does not know (the reason says which): the
+    Pinocchio path runs it instead."""

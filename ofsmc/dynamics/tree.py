@@ -42,6 +42,7 @@ import numpy as np
 from numba import njit
 
 from ofsmc._validation import FloatArray
+from ofsmc.errors import TreeUnsupported
 
 __all__ = ["CompiledTree", "TreeUnsupported", "compile_tree"]
 
@@ -50,10 +51,6 @@ log = logging.getLogger(__name__)
 #: joint kinds of the compiled tree
 REVOLUTE, PRISMATIC = 0, 1
 _AXES = {"X": (1.0, 0.0, 0.0), "Y": (0.0, 1.0, 0.0), "Z": (0.0, 0.0, 1.0)}
-
-
-class TreeUnsupported(Exception):
-    """The model has a joint the compiled tree does not know (the reason says which)."""
 
 
 @dataclass(frozen=True)

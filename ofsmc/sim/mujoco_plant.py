@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from ofsmc._validation import FloatArray
-from ofsmc.errors import ConfigError, OfsmcError
+from ofsmc.errors import ConfigError, PlantMismatchError
 from ofsmc.robot.params import COULOMB_VELOCITY
 
 __all__ = ["ENGINES", "MujocoPlant", "PlantConfig", "PlantMismatchError", "mujoco_version"]
@@ -38,10 +38,6 @@ AGREEMENT = 1e-9
 
 _INSTALL = ("plant 'mujoco' needs MuJoCo, an optional extra: pip install 'ofsmc[mujoco]' "
             "(or pip install mujoco)")
-
-
-class PlantMismatchError(OfsmcError, ValueError):
-    """MuJoCo's reading of the URDF does not give Pinocchio's dynamics."""
 
 
 def _import_mujoco():

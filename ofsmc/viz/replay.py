@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from ofsmc._files import atomic_write
-from ofsmc.errors import OfsmcError, RobotLoadError
+from ofsmc.errors import OfsmcError, ReplayError, RobotLoadError
 
 __all__ = [
     "RecordingViewer",
@@ -37,10 +37,6 @@ PATH_COLOR = 0xE8731A
 GRID_COLOR = 0x9AA4B0
 DESIRED_COLOR = 0x3A7BD5
 LOOP = 1_000_000  # repetitions of the HTML animation: effectively forever
-
-
-class ReplayError(OfsmcError, RuntimeError):
-    """The replay cannot be built (meshcat missing, robot not found, ...)."""
 
 
 def _meshcat():
