@@ -207,13 +207,6 @@ def _spawn(args: list[str], cwd: Path) -> subprocess.Popen:
                             start_new_session=True)
 
 
-def _wait_for_file(path: Path, timeout: float = 60.0) -> None:
-    t0 = time.time()
-    while not path.exists():
-        assert time.time() - t0 < timeout, f"{path} never appeared"
-        time.sleep(0.1)
-
-
 def _wait_for_line(proc: subprocess.Popen, pattern: str, *, stream: str = "stderr",
                    timeout: float = 300.0) -> list[str]:
     """Read the child's ``stream`` until a line matches ``pattern`` (an event: the work has
@@ -251,9 +244,8 @@ def test_interrupted_run_is_saved_as_interrupted(signals, code, tmp_path: Path, 
     out = tmp_path / "run.npz"
     proc = _spawn(["run", "--duration", "2000", "--out", str(out)], tmp_path)
     _started(proc)
-    for sig in signals:
+    for sig in signals:  # a double tap: the second well within SETTLE of the first
         proc.send_signal(sig)
-        time.sleep(0.02)
     printed, err = proc.communicate(timeout=60)
     assert proc.returncode == code, err
     assert "Traceback" not in err and "inf×" not in printed and "real-time factor" in printed
@@ -269,6 +261,8 @@ def test_a_signal_at_any_moment_of_the_start_stops_the_run(sig, delay, tmp_path:
     or the kernels' — whatever the moment, the command stops with 128 + the signal and no
     traceback, and never runs on to completion."""
     proc = _spawn(["run", "--duration", "2000", "--out", str(tmp_path / "r.npz")], tmp_path)
+    # not a wait for the child to get somewhere: the signal is meant to land wherever the
+    # start happens to be at that moment, and the assertions hold for every moment
     time.sleep(delay)
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=120)
@@ -840,19 +834,16 @@ def test_a_double_tap_interrupts_once() -> None:
     from ofsmc._signals import SETTLE, exit_code, terminate_as_interrupt
 
     caught = 0
-    with terminate_as_interrupt():
+    with terminate_as_interrupt():  # raise_signal: delivered before it returns, no waiting
         try:
-            os.kill(os.getpid(), signal.SIGINT)
-            time.sleep(0.05)
+            signal.raise_signal(signal.SIGINT)
         except KeyboardInterrupt:
             caught += 1
-        os.kill(os.getpid(), signal.SIGINT)  # within SETTLE of the first: recorded only
-        time.sleep(0.05)
+        signal.raise_signal(signal.SIGINT)  # within SETTLE of the first: recorded only
         assert caught == 1 and exit_code() == 130
-        time.sleep(SETTLE + 0.1)
+        time.sleep(SETTLE + 0.1)  # the property itself is about time: past the window
         with pytest.raises(KeyboardInterrupt):
-            os.kill(os.getpid(), signal.SIGTERM)
-            time.sleep(0.05)
+            signal.raise_signal(signal.SIGTERM)
     assert exit_code() == 143
 
 
