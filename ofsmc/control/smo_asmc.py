@@ -153,29 +153,49 @@ class SMOAdaptiveController(Controller):
 
     def _control(self, t: float, q_meas: FloatArray, q: FloatArray, v: FloatArray,
                  qd: FloatArray, qd_d: FloatArray, qdd_d: FloatArray) -> FloatArray:
+        """(28) and its adaptation. On the compiled tree (θ without joint terms), with
+        π̂ = π(θ̂): the model torque ``Y θ̂ + known`` by one Slotine–Li pass (plus the known
+        armature), W on the same joint transforms, and the adaptation's ``Yᵀ s`` by the
+        regressor-transpose pass (``Y_θᵀ s = Pᵀ Y_πᵀ s``); else through the regressor — the
+        same numbers to rounding (tested)."""
         smo, n = self.smo, q_meas.size
         q2 = v  # the observer's velocity estimate
         s_hat, vr, ar, w1, w2 = (np.empty(n) for _ in range(5))
         kernels.sliding_pre(q_meas, q2, qd, qd_d, qdd_d, self.lam, s_hat, vr, ar, w1, w2)
-        if self._fast_tree() is not None:
-            return self._control_compiled(q_meas, q2, s_hat, vr, ar)
-        Y, known = self.robot.regressor_and_known(q_meas, q2, vr, ar)
-        tau = np.empty(n)
-        kernels.smc_torque(Y, self.theta_hat, known, s_hat, self._kfb, self._no_switch,
-                           self._ones, tau)
+        tree, par, tau = self._fast_tree(), self.robot.parameterization, np.empty(n)
+        if tree is not None:
+            from ofsmc.dynamics.tree import regressor_transpose_kin, slotine_li_kin
+
+            head = tree._at(q_meas)
+            pi = par.pi0 + par.P @ self.theta_hat[: par.inertial_size]  # θ̂ checked already
+            model = np.empty(n)
+            slotine_li_kin(*head, pi, tree.gravity, q2, vr, ar, model)
+            model += tree.armature * ar
+            kernels.smc_feedback(model, s_hat, self._kfb, self._no_switch, self._ones, tau)
+            W = self._W_on(tree, head, pi, vr)
+        else:
+            Y, known = self.robot.regressor_and_known(q_meas, q2, vr, ar)
+            kernels.smc_torque(Y, self.theta_hat, known, s_hat, self._kfb, self._no_switch,
+                               self._ones, tau)
+            W = self.W(q_meas, vr)
         if self.switching_gain:
             tau -= self.switching_gain * np.sign(s_hat)
-        smo.set_model(self.W(q_meas, vr), s_hat)
+        smo.set_model(W, s_hat)
         sgn = smo.sgn
         lam1o = smo.config.lambda1o
         if self.reconstruct:  # the paper's s = ŝ − λ1o sgn ẽ and [q̈]_r = q̈_r + λ1o Λ sgn ẽ
-            Y_adapt = self.robot.regressor(q_meas, q2, vr, ar + lam1o * self.lam * sgn)
-            s_adapt = s_hat - lam1o * sgn
+            ar_adapt, s_adapt = ar + lam1o * self.lam * sgn, s_hat - lam1o * sgn
         else:
-            Y_adapt, s_adapt = Y, s_hat
+            ar_adapt, s_adapt = ar, s_hat
         self.signals["S"] = s_hat
         self.signals["theta_hat"] = self.theta_hat
-        self.theta_hat = self.adaptation.step(self.theta_hat, Y_adapt, s_adapt, self.dt)
+        if tree is not None:
+            g_pi = np.empty(10 * n)
+            regressor_transpose_kin(*head, tree.gravity, q2, vr, ar_adapt, s_adapt, g_pi)
+            self.theta_hat = self.adaptation.step_g(self.theta_hat, par.P.T @ g_pi, self.dt)
+        else:
+            Y_adapt = self.robot.regressor(q_meas, q2, vr, ar_adapt) if self.reconstruct else Y
+            self.theta_hat = self.adaptation.step(self.theta_hat, Y_adapt, s_adapt, self.dt)
         return tau
 
     def _fast_tree(self):
@@ -184,36 +204,3 @@ class SMOAdaptiveController(Controller):
         if self.robot.parameterization.joint_terms:
             return None
         return self._compiled_tree()
-
-    def _control_compiled(self, q_meas: FloatArray, q2: FloatArray, s_hat: FloatArray,
-                          vr: FloatArray, ar: FloatArray) -> FloatArray:
-        """(28) and its adaptation on the compiled tree, with π̂ = π(θ̂): the model torque
-        ``Y θ̂ + known`` by one Slotine–Li pass (plus the known armature), ``Yᵀ s`` of the
-        adaptation by the regressor-transpose pass (``Y_θᵀ s = Pᵀ Y_πᵀ s``) — the regressor
-        form's numbers to rounding (tested)."""
-        from ofsmc.dynamics.tree import regressor_transpose_kin, slotine_li_kin
-
-        tree, smo, n = self._fast_tree(), self.smo, q_meas.size
-        par = self.robot.parameterization
-        head = tree._at(q_meas)
-        pi = par.pi0 + par.P @ self.theta_hat[: par.inertial_size]  # θ̂ is checked already
-        model = np.empty(n)
-        slotine_li_kin(*head, pi, tree.gravity, q2, vr, ar, model)
-        model += tree.armature * ar
-        tau = np.empty(n)
-        kernels.smc_feedback(model, s_hat, self._kfb, self._no_switch, self._ones, tau)
-        if self.switching_gain:
-            tau -= self.switching_gain * np.sign(s_hat)
-        smo.set_model(self._W_on(tree, head, pi, vr), s_hat)
-        sgn = smo.sgn
-        lam1o = smo.config.lambda1o
-        if self.reconstruct:
-            ar_adapt, s_adapt = ar + lam1o * self.lam * sgn, s_hat - lam1o * sgn
-        else:
-            ar_adapt, s_adapt = ar, s_hat
-        g_pi = np.empty(10 * n)
-        regressor_transpose_kin(*head, tree.gravity, q2, vr, ar_adapt, s_adapt, g_pi)
-        self.signals["S"] = s_hat
-        self.signals["theta_hat"] = self.theta_hat
-        self.theta_hat = self.adaptation.step_g(self.theta_hat, par.P.T @ g_pi, self.dt)
-        return tau
