@@ -111,6 +111,11 @@ class Parameterization:
         theta = as_vector("theta", theta, self.size)
         return self.pi0 + self.P @ theta[: self.inertial_size]
 
+    @property
+    def has_friction(self) -> bool:
+        """Whether θ carries joint friction (then a plant applies the robot's own)."""
+        return "viscous" in self.joint_terms or "coulomb" in self.joint_terms
+
     def joint_values(self, theta: FloatArray) -> dict[str, FloatArray]:
         """The joint-term parts of θ by name (``viscous``, ``coulomb``, ``armature``)."""
         out, start = {}, self.inertial_size

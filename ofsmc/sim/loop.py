@@ -109,8 +109,7 @@ class Plant:
         self._damping = np.asarray(robot.model.damping, dtype=float).copy()
         self._coulomb = np.asarray(robot.model.friction, dtype=float).copy()
         if friction is None:
-            terms = robot.parameterization.joint_terms
-            friction = "viscous" in terms or "coulomb" in terms
+            friction = robot.parameterization.has_friction
         self._friction = bool(friction) and bool(
             np.any(self._damping != 0) or np.any(self._coulomb != 0))
 

@@ -144,13 +144,10 @@ def joint_friction(robot) -> tuple[FloatArray, FloatArray]:
     """``(F_v, F_c)`` per joint that a plant applies for ``robot``: its ``<dynamics>`` (or
     ``with_theta``'s) values when it was loaded with the friction terms, else zeros (as the
     Pinocchio plant, :class:`~ofsmc.sim.Plant`)."""
-    terms = robot.parameterization.joint_terms
-    on = "viscous" in terms or "coulomb" in terms
-    viscous = np.asarray(robot.model.damping, dtype=float).copy()
-    coulomb = np.asarray(robot.model.friction, dtype=float).copy()
-    if not on:
+    if not robot.parameterization.has_friction:
         return np.zeros(robot.nv), np.zeros(robot.nv)
-    return viscous, coulomb
+    return (np.asarray(robot.model.damping, dtype=float).copy(),
+            np.asarray(robot.model.friction, dtype=float).copy())
 
 
 def _strip(text: str) -> str:
