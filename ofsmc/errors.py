@@ -6,6 +6,7 @@ __all__ = [
     "ConfigError",
     "IdentificationError",
     "MeasurementError",
+    "NoCompiledForm",
     "OfsmcError",
     "OutputError",
     "PlantMismatchError",
@@ -65,6 +66,11 @@ class ReplayError(OfsmcError, RuntimeError):
     """The replay cannot be built (meshcat missing, robot not found, ...)."""
 
 
-class TreeUnsupported(OfsmcError, NotImplementedError):
+class NoCompiledForm(OfsmcError, NotImplementedError):
+    """A part (controller, velocity source, model) has no compiled form (the reason says
+    why): its controller steps in Python and its runs take the Pinocchio path."""
+
+
+class TreeUnsupported(NoCompiledForm):
     """The model has a joint the compiled tree does not know (the reason says which): the
     Pinocchio path runs it instead."""

@@ -25,7 +25,11 @@ __all__ = [
     "SampledTrajectory",
     "Sinusoid",
     "SumOfSines",
+    "reference_at",
 ]
+
+#: the codes of :meth:`Reference.compiled` (defined here only)
+NOT_COMPILED, SINUSOID, FILTERED_SQUARE = 0, 1, 2
 
 
 class Reference(ABC):
@@ -38,10 +42,11 @@ class Reference(ABC):
         """``(q_d, q̇_d, q̈_d)`` at time ``t`` [s]: [rad], [rad/s], [rad/s²]."""
 
     def compiled(self) -> tuple[int, FloatArray]:
-        """``(code, parameters)`` of this reference's compiled form in the real-time step
-        (:mod:`ofsmc.control.realtime`): 1 a sinusoid, 2 the filtered square wave; ``0`` means
-        none, and the step calls the reference from Python."""
-        return 0, np.zeros(0)
+        """``(code, parameters)`` of this reference's compiled form in the compiled control
+        sample (:mod:`ofsmc.control.sample`, evaluated by :func:`reference_at`):
+        :data:`SINUSOID`, :data:`FILTERED_SQUARE`; :data:`NOT_COMPILED` means none, and the
+        step calls the reference from Python."""
+        return NOT_COMPILED, np.zeros(0)
 
     def sample(self, times: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Stack the reference at ``times``: three arrays of shape ``(len(times), nv)``."""
@@ -133,7 +138,8 @@ class FilteredSquareWave(Reference):
         return q, qd, qdd
 
     def compiled(self) -> tuple[int, FloatArray]:
-        return 2, np.concatenate([[self.omega_n, 0.5 * self.period], self._amp, self._off])
+        return FILTERED_SQUARE, np.concatenate([[self.omega_n, 0.5 * self.period], self._amp,
+                                                self._off])
 
     def sample(self, times: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
         times = np.ascontiguousarray(times, dtype=float)
@@ -203,8 +209,8 @@ class Sinusoid(Reference):
         return q, qd, qdd
 
     def compiled(self) -> tuple[int, FloatArray]:
-        return 1, np.concatenate([self._w, self.phase, self.offset, self.amplitude, self._aw,
-                                  self._neg_aww])
+        return SINUSOID, np.concatenate([self._w, self.phase, self.offset, self.amplitude,
+                                         self._aw, self._neg_aww])
 
     def sample(self, times: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
         times = np.ascontiguousarray(times, dtype=float)
@@ -213,6 +219,18 @@ class Sinusoid(Reference):
             _sinusoid(times[k], self._w, self.phase, self.offset, self.amplitude, self._aw,
                       self._neg_aww, Q[k], QD[k], QDD[k])
         return Q, QD, QDD
+
+
+@njit(cache=True)
+def reference_at(code, ref, t, q, qd, qdd):
+    """The compiled reference ``(code, ref)`` of :meth:`Reference.compiled` at ``t`` into
+    ``q, qd, qdd`` (nothing for :data:`NOT_COMPILED`: the caller has filled them)."""
+    n = q.size
+    if code == SINUSOID:
+        _sinusoid(t, ref[0:n], ref[n:2 * n], ref[2 * n:3 * n], ref[3 * n:4 * n],
+                  ref[4 * n:5 * n], ref[5 * n:6 * n], q, qd, qdd)
+    elif code == FILTERED_SQUARE:
+        _filtered_square(t, ref[0], ref[1], ref[2:2 + n], ref[2 + n:2 + 2 * n], q, qd, qdd)
 
 
 @njit(cache=True)

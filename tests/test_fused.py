@@ -108,7 +108,7 @@ def test_an_unknown_joint_runs_on_the_pinocchio_path(monkeypatch, caplog) -> Non
 def test_what_stays_on_the_pinocchio_path() -> None:
     plant, ctl, _ = build(PAPER_SCENARIOS["fig7"])
     assert choose_path("auto", plant, ctl) == "pinocchio"
-    with pytest.raises(ConfigError, match="runs on the Pinocchio path"):
+    with pytest.raises(ConfigError, match="no compiled form.*Pinocchio path"):
         choose_path("compiled", plant, ctl)
 
 

@@ -14,8 +14,8 @@ from conftest import get_robot
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ofsmc.control import kernels
-from ofsmc.control.shared import NO_BLOCKS, pseudo_inertia_matrix
+from ofsmc.control import adaptation, kernels
+from ofsmc.control.adaptation import NO_BLOCKS, pseudo_inertia_matrix
 from ofsmc.errors import ConfigError
 from ofsmc.reference import SumOfSines
 from ofsmc.robot.pseudo_inertia import (
@@ -77,7 +77,7 @@ def test_one_log_det_step_from_a_physical_estimate_is_physical(seed, log_step) -
     blocks = np.array([(10 * b, 10) for b in range(nb)] + [(10 * nb, 1), (10 * nb + 1, 1)])
     gamma_b = 10.0 ** rng.uniform(-2, 2, len(blocks))
     out = np.empty_like(theta)
-    kernels.mirror_update(theta, g, blocks, gamma_b, 10.0 ** log_step, out)
+    adaptation.mirror_update(theta, g, blocks, gamma_b, 10.0 ** log_step, out)
     for b in range(nb):
         J = J_of(out[10 * b:10 * b + 10])
         assert np.isfinite(J).all()
@@ -96,7 +96,7 @@ def test_the_step_is_the_natural_gradient_to_first_order() -> None:
     for h in (1e-4, 1e-5):
         c = h / np.linalg.norm(J @ G @ J)  # stay inside the trust region
         out = np.empty(10)
-        kernels.mirror_update(p, g, np.array([[0, 10]]), np.array([1.0]), c, out)
+        adaptation.mirror_update(p, g, np.array([[0, 10]]), np.array([1.0]), c, out)
         err = np.linalg.norm(J_of(out) - (J - c * J @ G @ J))
         assert err <= 10 * (c * np.linalg.norm(J @ G @ J)) ** 2 * np.linalg.norm(J)
 
@@ -134,7 +134,7 @@ def test_v_is_non_increasing_for_the_state_feedback_log_det_law() -> None:
 def test_the_compiled_step_runs_the_same_law() -> None:
     """One law, three callers: the compiled step, the kernels from Python, Pinocchio's regressor
     with the NumPy-side adaptation — the same θ̂ (the first two bit for bit)."""
-    from test_realtime import _reference, _run, _samples
+    from test_sample import _reference, _run, _samples
 
     robot = get_robot("ur5", "full")
     ref = _reference("sinusoid", robot)

@@ -1,7 +1,9 @@
-"""The controller interface: ``reset`` once, ``step(t, q_measured[, v_measured]) -> τ``."""
+"""The controller interface: ``reset`` once, then ``update(t, period, q[, v]) -> τ`` (the shape
+of a 1 kHz loop's callback, no allocation) or ``step(t, q_measured[, v_measured]) -> τ``."""
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 
 import numpy as np
@@ -9,7 +11,7 @@ from numpy.typing import ArrayLike
 
 from ofsmc._validation import FloatArray, as_sample, as_vector, finite_sq
 from ofsmc.control.shared import TorqueLimit
-from ofsmc.errors import ConfigError, MeasurementError
+from ofsmc.errors import ConfigError, MeasurementError, NoCompiledForm
 from ofsmc.observers.base import Observer, ReferenceSample
 from ofsmc.reference import Reference
 
@@ -34,12 +36,19 @@ class Controller(ABC):
     """
 
     name: str = "controller"
-    #: plausible range of a measurement: a sample with any ``|q_i|`` above it [rad or m] (or
-    #: ``|q̇_i|`` above ``max_velocity`` [rad/s or m/s]) is refused like a NaN. A finite but
-    #: absurd encoder value would otherwise enter the observer and θ̂ and take many samples to
-    #: wash out. Set them on the instance to change them.
-    max_position: float = 1e3
-    max_velocity: float = 1e4
+    #: how :meth:`step` and :meth:`update` run (set on the instance before :meth:`reset`):
+    #:
+    #: - ``"compiled"`` (default): the one compiled control sample
+    #:   (:mod:`ofsmc.control.sample`) when the controller and its velocity source hand over a
+    #:   compiled form, else ``"kernels"``;
+    #: - ``"kernels"``: the observer in Python and the law's compiled function called from
+    #:   Python;
+    #: - ``"pinocchio"``: the law on Pinocchio's calls (the regressor, ``rnea``): the
+    #:   independent reference (``SimConfig.path="pinocchio"`` runs it).
+    #:
+    #: The compiled step keeps θ̂ and the observer's state in its own buffers;
+    #: ``theta_hat``, :attr:`signals` and :attr:`observer` read them.
+    STEP_MODES = ("compiled", "kernels", "pinocchio")
 
     def __init__(self, robot, reference: Reference, dt: float, *, observer: Observer | None,
                  output_feedback: bool, tau_max) -> None:
@@ -59,7 +68,119 @@ class Controller(ABC):
         self.observer = observer
         self.output_feedback = bool(output_feedback) and observer is not None
         self.limit = TorqueLimit(robot.effort_limit if tau_max is None else tau_max, robot.nv)
-        self.signals: dict[str, FloatArray] = {}
+        self.signals = {}
+        #: ``(max_position, max_velocity, max_period_error)``, read by the compiled sample
+        self.limits = np.array([1e3, 1e4, 0.5])
+
+    # ------------------------------------------------------------------ the sample's limits
+    @property
+    def max_position(self) -> float:
+        """Plausible range of a measurement: a sample with any ``|q_i|`` above it [rad or m]
+        is refused like a NaN (a finite but absurd encoder value would otherwise enter the
+        observer and θ̂ and take many samples to wash out). Default 1e3."""
+        return float(self.limits[0])
+
+    @max_position.setter
+    def max_position(self, value: float) -> None:
+        self.limits[0] = _positive("max_position", value)
+
+    @property
+    def max_velocity(self) -> float:
+        """The same for ``|q̇_i|`` [rad/s or m/s] when q̇ is measured. Default 1e4."""
+        return float(self.limits[1])
+
+    @max_velocity.setter
+    def max_velocity(self, value: float) -> None:
+        self.limits[1] = _positive("max_velocity", value)
+
+    @property
+    def max_period_error(self) -> float:
+        """:meth:`update` refuses a ``period`` off ``dt`` by more than this fraction of dt
+        (default 0.5: a missed cycle, period = 2 dt, is refused; jitter passes). The law runs
+        at its own ``dt`` — its observer and adaptation are discretized there."""
+        return float(self.limits[2])
+
+    @max_period_error.setter
+    def max_period_error(self, value: float) -> None:
+        self.limits[2] = _positive("max_period_error", value)
+
+    # ------------------------------------------------------------------ the compiled form
+    def compiled_form(self):
+        """The law's compiled form (:class:`~ofsmc.control.law.LawForm`).
+
+        Raises:
+            NoCompiledForm: this controller steps in Python only (its runs take the
+                Pinocchio path); the reason says why.
+        """
+        raise NoCompiledForm(f"{self.name} has no compiled form: it steps in Python on the "
+                             "Pinocchio path")
+
+    def _theta_start(self) -> FloatArray:
+        """θ̂ at :meth:`reset` for the compiled sample (none by default)."""
+        return np.zeros(0)
+
+    def _compiled(self):
+        """The controller's :class:`~ofsmc.control.sample.CompiledSample` (built once), or
+        ``None`` when a part has no compiled form."""
+        cs = self.__dict__.get("_cs_built")
+        if cs is None:
+            from ofsmc.control.sample import CompiledSample
+
+            try:
+                cs = CompiledSample(self)
+            except NoCompiledForm:
+                cs = False
+            self.__dict__["_cs_built"] = cs
+        return cs or None
+
+    @property
+    def step_mode(self) -> str:
+        return self.__dict__.get("_step_mode", "compiled")
+
+    @step_mode.setter
+    def step_mode(self, value: str) -> None:
+        """Checked at once; a change after :meth:`reset` ends the run in progress (its state
+        lives in the old mode's buffers): the next :meth:`step` asks for ``reset`` again."""
+        if value not in self.STEP_MODES:
+            raise ConfigError(f"step_mode={value!r} is unknown; expected one of "
+                              f"{', '.join(self.STEP_MODES)}")
+        if value != self.step_mode and "_t0" in self.__dict__:
+            self._leave_compiled()
+            del self.__dict__["_t0"]
+        self.__dict__["_step_mode"] = value
+
+    def _leave_compiled(self) -> None:
+        """Drop the compiled run's buffers (subclasses keep what they need first)."""
+        self.__dict__.pop("_rt", None)
+
+    @property
+    def observer(self):
+        """The velocity source (after compiled steps, brought up to date when read)."""
+        obs = self.__dict__["_observer"]
+        rt = self.__dict__.get("_rt")
+        if rt is not None and obs is not None:
+            rt.sync_observer()
+        return obs
+
+    @observer.setter
+    def observer(self, value) -> None:
+        self.__dict__["_observer"] = value
+
+    @property
+    def signals(self):
+        """The last step's signals (name → array): ``q_d, qd_d, qdd_d`` (the reference),
+        ``q_hat, v_hat`` (with an observer), ``S, theta_hat`` (the sliding laws),
+        ``tau_cmd`` (before saturation), ``tau``. After compiled steps, views of the last
+        step's buffer (:meth:`update` reuses two buffers: copy what you keep)."""
+        rt = self.__dict__.get("_rt")
+        return self.__dict__["_signals"] if rt is None else rt.signals(self._current_out)
+
+    @signals.setter
+    def signals(self, value) -> None:
+        self.__dict__["_signals"] = value
+
+    def _current_out(self) -> np.ndarray:
+        return self._outs[self._cur]
 
     @property
     def needs_velocity(self) -> bool:
@@ -74,12 +195,92 @@ class Controller(ABC):
         t0 = _as_time(t0)
         q0 = as_vector("q0", q0, nv, error=MeasurementError)
         v0 = None if v0 is None else as_vector("v0", v0, nv, error=MeasurementError)
+        self.__dict__.pop("_rt", None)
         qd, qd_d, qdd_d = self.reference(t0)
+        ref = ReferenceSample(qd, qd_d, qdd_d)
+        v_obs0 = qd_d.copy() if v0 is None else v0.copy()
         if self.observer is not None:
-            ref = ReferenceSample(qd, qd_d, qdd_d)
-            self.observer.reset(q0.copy(), qd_d.copy() if v0 is None else v0.copy(), ref)
+            self.observer.reset(q0.copy(), v_obs0.copy(), ref)
         self._t_last: float | None = None
         self._t0 = t0
+        rt = self._compiled() if self.step_mode == "compiled" else None
+        if rt is not None:
+            rt.reset(q0.copy(), v_obs0, ref, t0, self._theta_start())
+            # two output buffers, used in turn by update(): a refused sample leaves the last
+            # torque intact; views made once, so a call allocates nothing
+            self._outs = [np.zeros(rt.out_size), np.zeros(rt.out_size)]
+            self._taus = [o[:nv] for o in self._outs]
+            self._cur = 0
+            self._none = np.zeros(0)
+            self.__dict__["_rt"] = rt
+
+    def update(self, t: float, period: float, q_measured: ArrayLike,
+               v_measured: ArrayLike | None = None) -> FloatArray:
+        """The torque [N·m] to hold over the coming period, in the shape of a 1 kHz loop's
+        callback (ros2_control's ``update(time, period)``): ``t`` the sample's time [s],
+        ``period`` the time since the last call [s] (checked against :attr:`dt` within
+        :attr:`max_period_error`; the law runs at its own ``dt``), ``q_measured`` (and
+        ``v_measured`` without an observer).
+
+        On the compiled step it allocates nothing: the result is a view of one of two
+        buffers used in turn, valid until the call after next (copy it to keep it). Every
+        check of :meth:`step` applies; a refused sample raises
+        :class:`~ofsmc.errors.MeasurementError` with the state and the last torque intact.
+        """
+        rt = self.__dict__.get("_rt")
+        if rt is None:
+            self._check_period(period)
+            return self.step(t, q_measured, v_measured)
+        q = q_measured
+        if not (type(q) is np.ndarray and q.dtype == np.float64 and q.shape == (rt.n,)
+                and q.flags.c_contiguous):
+            q = as_vector("q_measured", q, rt.n, error=MeasurementError)
+        v = self._none
+        if v_measured is not None:
+            v = v_measured
+            if not (type(v) is np.ndarray and v.dtype == np.float64 and v.shape == (rt.n,)
+                    and v.flags.c_contiguous):
+                v = as_vector("v_measured", v, rt.n, error=MeasurementError)
+        nxt = 1 - self._cur
+        out = self._outs[nxt]
+        code = self._run_compiled(rt, t, period, q, v, out)
+        if code:
+            self._refuse(rt, code, t, period, q_measured, v_measured)
+        self._cur = nxt
+        return self._taus[nxt]
+
+    def _run_compiled(self, rt, t, period, q, v, out) -> int:
+        from ofsmc.control.sample import step_kernel
+
+        if type(t) is not float:
+            t = _float_or_nan(t)
+        if type(period) is not float:
+            period = _float_or_nan(period)
+        if rt.ref_code == 0:  # a reference without a compiled form: from Python
+            n = rt.n
+            for slot, x in zip(("q_d", "qd_d", "qdd_d"), self.reference(t) if math.isfinite(t)
+                               else (np.zeros(n),) * 3, strict=True):
+                rt.signal(out, slot)[:] = x
+        return step_kernel(t, period, q, v, self.limits, rt.F, rt.I, rt.X, rt.XI, rt.W, out)
+
+    def _refuse(self, rt, code: int, t, period, q_measured, v_measured):
+        """Raise what the compiled sample refused, with the messages of the Python checks."""
+        from ofsmc.control.sample import BAD_PERIOD
+
+        self._t_last = rt.t_last if rt.stepped else None
+        if code == BAD_PERIOD:
+            self._check_period(period)
+        t, q, _ = self._check_sample(t, q_measured, v_measured)
+        raise self._rejected(t, q)
+
+    def _check_period(self, period) -> None:
+        p = _float_or_nan(period)
+        if not (math.isfinite(p) and abs(p - self.dt) <= self.max_period_error * self.dt):
+            raise MeasurementError(
+                f"{self.name}: period={period!r} s is off the control period dt={self.dt:g} s "
+                f"by more than max_period_error={self.max_period_error:g} × dt (the law, its "
+                "observer and its adaptation are discretized at dt); the sample was refused "
+                "and the state kept")
 
     def step(self, t: float, q_measured: ArrayLike, v_measured: ArrayLike | None = None
              ) -> FloatArray:
@@ -93,6 +294,27 @@ class Controller(ABC):
         the controller's state restored: one bad sample never poisons θ̂ or an observer, and
         the caller can hold the last torque or stop.
         """
+        rt = self.__dict__.get("_rt")
+        if rt is not None:  # the compiled sample, into a new buffer (the signals stay)
+            q = q_measured
+            n = rt.n
+            if not (type(q) is np.ndarray and q.dtype == np.float64 and q.shape == (n,)
+                    and q.flags.c_contiguous):
+                q = as_vector("q_measured", q, n, error=MeasurementError)
+            v = self._none
+            if v_measured is not None:
+                v = v_measured
+                if not (type(v) is np.ndarray and v.dtype == np.float64 and v.shape == (n,)
+                        and v.flags.c_contiguous):
+                    v = as_vector("v_measured", v, n, error=MeasurementError)
+            out = np.empty(rt.out_size)
+            code = self._run_compiled(rt, t, math.nan, q, v, out)
+            if code:
+                self._refuse(rt, code, t, math.nan, q_measured, v_measured)
+            self._cur = 1 - self._cur
+            self._outs[self._cur] = out
+            self._taus[self._cur] = out[:n]
+            return out[:n]
         t, q_measured, v_measured = self._check_sample(t, q_measured, v_measured)
         saved = self._save()
         try:
@@ -199,6 +421,20 @@ class Controller(ABC):
                  qd: FloatArray, qd_d: FloatArray, qdd_d: FloatArray) -> FloatArray:
         """The control law before saturation. ``q`` and ``v`` are the position and velocity the
         law uses (estimates for output feedback); ``q_meas`` is the measurement."""
+
+
+def _float_or_nan(x) -> float:
+    try:
+        return float(x)
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def _positive(name: str, value) -> float:
+    x = _float_or_nan(value)
+    if not x > 0:
+        raise ConfigError(f"{name}={value!r} must be a number > 0")
+    return x
 
 
 def _as_time(t) -> float:

@@ -49,6 +49,16 @@ class ComputedTorqueController(Controller):
         """``(K_p, K_d)`` per joint (ω², 2ω for computed torque)."""
         return self._kp.copy(), self._kd.copy()
 
+    def compiled_form(self):
+        """The law on the model's compiled tree (raises
+        :class:`~ofsmc.errors.TreeUnsupported` when it does not compile)."""
+        from ofsmc.control.adaptation import no_adaptation
+        from ofsmc.control.law import COMPUTED_TORQUE, PD_PLUS, LawForm, model_arrays
+
+        code = COMPUTED_TORQUE if self.variant == "ct" else PD_PLUS
+        return LawForm(code, {"kp": self._kp, "kd": self._kd}, model_arrays(self.robot),
+                       no_adaptation(0), np.zeros(0))
+
     def _control(self, t: float, q_meas: FloatArray, q: FloatArray, v: FloatArray,
                  qd: FloatArray, qd_d: FloatArray, qdd_d: FloatArray) -> FloatArray:
         e1, e2 = q - qd, v - qd_d

@@ -12,7 +12,6 @@ the linear observer itself).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -25,9 +24,14 @@ from ofsmc._validation import (
     require_positive,
 )
 from ofsmc.control import kernels
+from ofsmc.control.adaptation import (
+    AdaptationLaw,
+    GradientAdaptation,
+    LogDetAdaptation,
+    SmoothProjection,
+)
 from ofsmc.control.base import Controller
-from ofsmc.control.shared import GradientAdaptation, LogDetAdaptation, SmoothProjection
-from ofsmc.errors import ConfigError, MeasurementError
+from ofsmc.errors import ConfigError
 from ofsmc.observers.base import Observer
 from ofsmc.reference import Reference
 
@@ -103,12 +107,12 @@ class AdaptationConfig:
         delta: projection margin δ > 0.
         projection: apply (17); ``False`` gives the plain gradient law.
         law: ``"gradient"`` ((16) with the box projection (17)) or ``"log-det"`` (the
-            physically consistent law, :class:`~ofsmc.control.shared.LogDetAdaptation`: every
+            physically consistent law, :class:`~ofsmc.control.adaptation.LogDetAdaptation`: every
             body's pseudo-inertia stays positive definite, every mass scale, friction and
             armature positive; no box) — for ``params="full"``, ``"payload"`` and
             ``"masses"``.
         log_det_gain: the log-det law's rate relative to the gradient law's on each body's
-            mass at θ̂(0) (:class:`~ofsmc.control.shared.LogDetAdaptation`).
+            mass at θ̂(0) (:class:`~ofsmc.control.adaptation.LogDetAdaptation`).
     """
 
     gamma: float | tuple[float, ...] = 10.0
@@ -135,7 +139,7 @@ class AdaptationConfig:
                 f"projection bounds lower={self.lower} and upper={self.upper} must satisfy a < b"
             )
 
-    def build(self, p: int, parameterization=None) -> GradientAdaptation:
+    def build(self, p: int, parameterization=None) -> AdaptationLaw:
         gamma = broadcast_vector("gamma", self.gamma, p)
         if self.law == "log-det":
             return LogDetAdaptation(gamma, log_det_blocks(parameterization, p), self.log_det_gain)
@@ -176,7 +180,7 @@ class SlidingModeController(Controller):
         self._lam, self._kfb, self._ksw, self._phi = self.gains.vectors(robot.nv)
         self._inv_phi = 1.0 / self._phi
         n = robot.nv
-        self._vr, self._ar, self._w1, self._w2 = (np.empty(n) for _ in range(4))
+        self._vr, self._ar = np.empty(n), np.empty(n)
         p = robot.parameterization.size
         self.theta0 = (
             robot.theta.copy() if theta_hat is None else as_vector("theta_hat", theta_hat, p)
@@ -191,59 +195,30 @@ class SlidingModeController(Controller):
         self.name = name or {(False, False): "smc", (False, True): "ofbsmc",
                              (True, False): "asmc", (True, True): "aofbsmc"}[(adaptive, of)]
 
-    #: how :meth:`step` runs (set on the instance before :meth:`reset`):
-    #:
-    #: - ``"compiled"`` (default): one compiled call (:mod:`ofsmc.control.realtime`) when the
-    #:   robot's tree compiles and the velocity source has a compiled form, else ``"kernels"``;
-    #: - ``"kernels"``: the same compiled functions called one by one from Python;
-    #: - ``"pinocchio"``: the law on Pinocchio's regressor (``computeJointTorqueRegressor``),
-    #:   the independent reference (``SimConfig.path="pinocchio"`` runs it).
-    #:
-    #: The compiled step keeps θ̂ and the observer's state in its own buffers; :attr:`theta_hat`,
-    #: :attr:`signals` and :attr:`observer` read them.
-    STEP_MODES = ("compiled", "kernels", "pinocchio")
-
-    @property
-    def step_mode(self) -> str:
-        return self.__dict__.get("_step_mode", "compiled")
-
-    @step_mode.setter
-    def step_mode(self, value: str) -> None:
-        """Checked at once; a change after :meth:`reset` ends the run in progress (its state
-        lives in the old mode's buffers): the next :meth:`step` asks for ``reset`` again."""
-        if value not in self.STEP_MODES:
-            raise ConfigError(f"step_mode={value!r} is unknown; expected one of "
-                              f"{', '.join(self.STEP_MODES)}")
-        if value != self.step_mode and "_t0" in self.__dict__:
-            theta = self.theta_hat  # read from the old mode's buffers before they go
-            del self.__dict__["_t0"]
-            self.__dict__.pop("_rt", None)
-            self.__dict__["_theta_hat"] = theta
-        self.__dict__["_step_mode"] = value
-
     def reset(self, q0: FloatArray, v0: FloatArray | None = None, t0: float = 0.0) -> None:
         self.__dict__.pop("_rt", None)
-        super().reset(q0, v0, t0)
         self.theta_hat = self.theta0.copy()
-        if self.step_mode not in self.STEP_MODES:
-            raise ConfigError(f"step_mode={self.step_mode!r} is unknown; expected one of "
-                              f"{', '.join(self.STEP_MODES)}")
-        rt = self._realtime() if self.step_mode == "compiled" else None
-        if rt is not None:
-            q0v = np.ascontiguousarray(q0, dtype=float)
-            ref0 = self.reference(self._t0)
-            v_obs0 = ref0[1].copy() if v0 is None else np.asarray(v0, dtype=float).copy()
-            rt.reset(q0v, v_obs0, ref0, self._t0, self.theta_hat)
-            self.__dict__["_rt"] = rt
+        super().reset(q0, v0, t0)
 
-    def _realtime(self):
-        rt = self.__dict__.get("_rt_built")
-        if rt is None:
-            from ofsmc.control.realtime import realtime_step_for
+    def _theta_start(self) -> FloatArray:
+        return self.theta_hat
 
-            rt = realtime_step_for(self) or False
-            self.__dict__["_rt_built"] = rt
-        return rt or None
+    def _leave_compiled(self) -> None:
+        theta = self.theta_hat  # read from the compiled buffers before they go
+        super()._leave_compiled()
+        self.__dict__["_theta_hat"] = theta
+
+    def compiled_form(self):
+        """(3), (15)–(17), (8), (21)–(22) on the compiled tree (raises
+        :class:`~ofsmc.errors.TreeUnsupported` when the robot's tree does not compile)."""
+        from ofsmc.control.adaptation import no_adaptation
+        from ofsmc.control.law import SLIDING, LawForm, parameter_arrays
+
+        gains = {"lam": self._lam, "kfb": self._kfb, "ksw": self._ksw,
+                 "inv_phi": self._inv_phi}
+        adapt = (no_adaptation(self.theta0.size) if self.adaptation is None
+                 else self.adaptation.compiled())
+        return LawForm(SLIDING, gains, parameter_arrays(self.robot), adapt, self.theta0)
 
     @property
     def theta_hat(self) -> FloatArray:
@@ -259,60 +234,6 @@ class SlidingModeController(Controller):
         else:
             rt.theta[:] = as_vector("theta_hat", value, rt.p)
 
-    @property
-    def observer(self):
-        """The velocity source (after compiled steps, brought up to date when read)."""
-        obs = self.__dict__["_observer"]
-        rt = self.__dict__.get("_rt")
-        if rt is not None and obs is not None:
-            rt.sync_observer(obs)
-        return obs
-
-    @observer.setter
-    def observer(self, value) -> None:
-        self.__dict__["_observer"] = value
-
-    @property
-    def signals(self):
-        """The last step's signals (name → array); see :class:`Controller`."""
-        rt = self.__dict__.get("_rt")
-        return self.__dict__["_signals"] if rt is None else rt.signals
-
-    @signals.setter
-    def signals(self, value) -> None:
-        self.__dict__["_signals"] = value
-
-    def step(self, t: float, q_measured, v_measured=None) -> FloatArray:
-        rt = self.__dict__.get("_rt")
-        if rt is None:
-            return super().step(t, q_measured, v_measured)
-        n = rt.n
-        q = q_measured
-        if not (type(q) is np.ndarray and q.dtype == np.float64 and q.shape == (n,)
-                and q.flags.c_contiguous):
-            q = as_vector("q_measured", q, n, error=MeasurementError)
-        v = rt.empty
-        if v_measured is not None:
-            v = v_measured
-            if not (type(v) is np.ndarray and v.dtype == np.float64 and v.shape == (n,)
-                    and v.flags.c_contiguous):
-                v = as_vector("v_measured", v, n, error=MeasurementError)
-        try:
-            tf = float(t)
-        except (TypeError, ValueError):
-            tf = math.nan
-        out = np.empty(rt.out.size)
-        if rt.ref_code == 0:
-            out[3 * n:4 * n], out[4 * n:5 * n], out[5 * n:6 * n] = self.reference(tf)
-        code = rt.kernel(tf, q, v, self.max_position, self.max_velocity, rt.F, rt.I, rt.X,
-                             rt.XI, rt.W, out)
-        if code:  # the Python checks say what was wrong (the same messages as the slow path)
-            self._t_last = None if rt.XI[3] == 0 else float(rt.X[1])
-            t, q, _ = self._check_sample(t, q_measured, v_measured)
-            raise self._rejected(t, q)
-        rt.out = out
-        return out[:n]
-
     def lyapunov_spec(self):
         return self._lam.copy(), self.adaptation
 
@@ -322,36 +243,39 @@ class SlidingModeController(Controller):
         return None if self.adaptation is None else self.adaptation.gamma
 
     def _law(self):
-        """The compiled law (:mod:`ofsmc.control.law`) when the robot's tree compiles, built
-        once; ``False`` for the Pinocchio form below."""
-        law = self.__dict__.get("_compiled_law")
+        """The law's compiled sample (:mod:`ofsmc.control.sample`, the law only) when the
+        robot's tree compiles, built once; ``False`` for the Pinocchio form below."""
+        law = self.__dict__.get("_law_sample")
         if law is None:
-            from ofsmc.control.law import compiled_law
+            from ofsmc.control.sample import CompiledSample
+            from ofsmc.errors import NoCompiledForm
 
-            law = compiled_law(self.robot, self.adaptation) or False
-            self.__dict__["_compiled_law"] = law
+            try:
+                law = CompiledSample(self, law_only=True)
+            except NoCompiledForm:
+                law = False
+            self.__dict__["_law_sample"] = law
         return law
 
     def _control(self, t: float, q_meas: FloatArray, q: FloatArray, v: FloatArray,
                  qd: FloatArray, qd_d: FloatArray, qdd_d: FloatArray) -> FloatArray:
         law = self._law() if self.step_mode != "pinocchio" else False
-        if law:  # the same compiled function the fused loop runs
-            from ofsmc.control.law import sliding_law_at
+        if law:  # the compiled sample's own law function
+            from ofsmc.control.sample import law_kernel
 
-            n = q.size
-            S, tau, new = np.empty(n), np.empty(n), np.empty(self.theta_hat.size)
-            sliding_law_at(*law.tree, q_meas, q, v, qd, qd_d, qdd_d, self._lam, self._kfb,
-                           self._ksw, self._inv_phi, *law.param, self.theta_hat, law.adaptive,
-                           *law.box, self.dt, S, tau, new)
+            out = np.zeros(law.out_size)
+            law.signal(out, "q_d")[:], law.signal(out, "qd_d")[:] = qd, qd_d
+            law.signal(out, "qdd_d")[:] = qdd_d
+            law_kernel(law.F, law.I, law.X, law.XI, law.W, out, q_meas, q, v,
+                       np.ascontiguousarray(self.theta_hat, dtype=float))
             sig = self.signals
-            sig["S"] = S
+            sig["S"] = law.signal(out, "S").copy()
             sig["theta_hat"] = self.theta_hat
-            if law.adaptive:
-                self.theta_hat = new
-            return tau
+            if self.adaptation is not None:
+                self.theta_hat = law.work_view("new_theta").copy()
+            return law.signal(out, "tau_cmd").copy()
         S = np.empty(q.size)
-        kernels.sliding_pre(q, v, qd, qd_d, qdd_d, self._lam, S, self._vr, self._ar, self._w1,
-                            self._w2)
+        kernels.sliding_pre(q, v, qd, qd_d, qdd_d, self._lam, S, self._vr, self._ar)
         robot = self.robot
         Y, known = robot.regressor_and_known(q_meas, v, self._vr, self._ar)
         theta = self.theta_hat

@@ -33,8 +33,8 @@ import numpy as np
 
 from ofsmc._validation import FloatArray, as_vector, broadcast_vector, require_positive
 from ofsmc.control import kernels
+from ofsmc.control.adaptation import GradientAdaptation
 from ofsmc.control.base import Controller
-from ofsmc.control.shared import GradientAdaptation
 from ofsmc.errors import ConfigError
 from ofsmc.observers.sliding_mode import SlidingModeObserver, SlidingModeObserverConfig
 from ofsmc.reference import Reference
@@ -160,8 +160,8 @@ class SMOAdaptiveController(Controller):
         same numbers to rounding (tested)."""
         smo, n = self.smo, q_meas.size
         q2 = v  # the observer's velocity estimate
-        s_hat, vr, ar, w1, w2 = (np.empty(n) for _ in range(5))
-        kernels.sliding_pre(q_meas, q2, qd, qd_d, qdd_d, self.lam, s_hat, vr, ar, w1, w2)
+        s_hat, vr, ar = (np.empty(n) for _ in range(3))
+        kernels.sliding_pre(q_meas, q2, qd, qd_d, qdd_d, self.lam, s_hat, vr, ar)
         tree, par, tau = self._fast_tree(), self.robot.parameterization, np.empty(n)
         if tree is not None:
             from ofsmc.dynamics.tree import regressor_transpose_kin, slotine_li_kin

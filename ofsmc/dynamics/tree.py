@@ -42,6 +42,7 @@ import numpy as np
 from numba import njit
 
 from ofsmc._validation import FloatArray
+from ofsmc.dense import cholesky_into
 from ofsmc.errors import TreeUnsupported
 
 __all__ = ["CompiledTree", "TreeUnsupported", "compile_tree"]
@@ -385,13 +386,17 @@ def slotine_li_kin(parent, kind, axis, R, P, pi, g, v, vr, ar, out):
     r"""``M a_r + C(q, v) v_r + g`` on precomputed joint transforms: two RNEA passes,
     :math:`2\,\mathrm{RNEA}((v+v_r)/\sqrt8, a_r) - \mathrm{RNEA}((v-v_r)/2, a_r)`."""
     n = parent.size
-    slotine_li_ws(parent, kind, axis, R, P, pi, g, v, vr, ar, out, np.empty((n, 6)),
-                  np.empty((n, 6)), np.empty((n, 6)), np.empty(n), np.empty(n))
+    slotine_li_ws((parent, kind, axis, R, P), pi, g, v, vr, ar, out,
+                  (np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6)), np.empty(n),
+                   np.empty(n)))
 
 
 @njit(cache=True)
-def slotine_li_ws(parent, kind, axis, R, P, pi, g, v, vr, ar, out, V, A, F, w, t1):
-    """:func:`slotine_li_kin` in the caller's workspace (no allocation: the loop's form)."""
+def slotine_li_ws(kin, pi, g, v, vr, ar, out, ws):
+    """:func:`slotine_li_kin` on ``kin = (parent, kind, axis, R, P)`` in the caller's
+    workspace ``ws = (V, A, F, w, t1)`` (no allocation: the loop's form)."""
+    parent, kind, axis, R, P = kin
+    V, A, F, w, t1 = ws
     n = parent.size
     k = 1.0 / math.sqrt(8.0)
     for i in range(n):
@@ -432,10 +437,11 @@ def regressor_transpose_kin(parent, kind, axis, R, P, g, v, vr, ar, s, out):
     gradient half of :func:`slotine_li_and_gradient_ws`; its torque, here with π = 0, is
     dropped)."""
     n = parent.size
-    slotine_li_and_gradient_ws(parent, kind, axis, R, P, np.zeros(10 * n), g, v, vr, ar, s,
-                               np.empty(n), out, np.empty((n, 6)), np.empty((n, 6)),
-                               np.empty((n, 6)), np.empty((n, 6)), np.empty(n), np.empty(n),
-                               np.zeros(n), np.zeros(3))
+    slotine_li_and_gradient_ws((parent, kind, axis, R, P), np.zeros(10 * n), g, v, vr, ar, s,
+                               np.empty(n), out,
+                               (np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6)),
+                                np.empty((n, 6)), np.empty(n), np.empty(n), np.zeros(n),
+                                np.zeros(3)))
 
 
 @njit(cache=True)
@@ -454,10 +460,13 @@ def _grad_pass(out, c, X, V, A):
 
 
 @njit(cache=True)
-def slotine_li_and_gradient_ws(parent, kind, axis, R, P, pi, g, v, vr, ar, s, tau, grad, V, A,
-                               F, X, w, t1, zero, nog):
+def slotine_li_and_gradient_ws(kin, pi, g, v, vr, ar, s, tau, grad, ws):
     """The Slotine–Li torque (with parameters π) and ``Y_fullᵀ s`` from the same two polarized
-    forward passes (the adaptive laws need both at every sample)."""
+    forward passes (the adaptive laws need both at every sample), on ``kin = (parent, kind,
+    axis, R, P)`` in ``ws = (V, A, F, X, w, t1, zero, nog)`` (``zero``, ``nog``: zeros of n
+    and 3)."""
+    parent, kind, axis, R, P = kin
+    V, A, F, X, w, t1, zero, nog = ws
     n = parent.size
     _forward(parent, kind, axis, R, P, s, zero, nog, X, A)  # ξ: body velocities of rates s
     for j in range(10 * n):
@@ -495,24 +504,6 @@ def mass_matrix_kin(parent, kind, axis, R, P, pi, armature, M):
             M[i, j] = x
             M[j, i] = x
 
-
-
-@njit(cache=True)
-def cholesky_into(M, L):
-    """Lower-triangular ``L`` with ``L Lᵀ = M`` (NaN where M is not positive definite)."""
-    n = M.shape[0]
-    for i in range(n):
-        for j in range(n):
-            L[i, j] = 0.0
-    for i in range(n):
-        for j in range(i + 1):
-            acc = M[i, j]
-            for k in range(j):
-                acc -= L[i, k] * L[j, k]
-            if i == j:
-                L[i, i] = math.sqrt(acc) if acc > 0.0 else math.nan
-            else:
-                L[i, j] = acc / L[j, j]
 
 
 @njit(cache=True)
@@ -574,11 +565,16 @@ def _spatial_inertia(pi, b, out):
 def aba_kin(parent, kind, axis, R, P, pi, g, armature, v, tau, out):
     r"""Forward dynamics :math:`\ddot q = M^{-1}(\tau - C\dot q - g)` by the articulated-body
     algorithm (Featherstone), on precomputed joint transforms; armature on M's diagonal."""
-    n = parent.size
-    aba_ws(parent, kind, axis, R, P, pi, g, armature, v, tau, out, np.empty((n, 6)),
-           np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6, 6)),
-           np.empty((n, 6, 6)), np.empty(n), np.empty(n), np.empty((6, 6)), np.empty((6, 6)),
-           np.empty(6), np.empty((n, 6)))
+    aba_ws((parent, kind, axis, R, P), pi, g, armature, v, tau, out, aba_workspace(parent.size))
+
+
+@njit(cache=True)
+def aba_workspace(n):
+    """The workspace of :func:`aba_ws` for n joints: ``(V, C, Pa, U, IA, X, D, u, Ia, tmp,
+    pa, Acc)``."""
+    return (np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6)),
+            np.empty((n, 6, 6)), np.empty((n, 6, 6)), np.empty(n), np.empty(n),
+            np.empty((6, 6)), np.empty((6, 6)), np.empty(6), np.empty((n, 6)))
 
 
 @njit(cache=True, inline="always")
@@ -595,13 +591,15 @@ def _to_child(R, P, i, w0, w1, w2, v0, v1, v2):
 
 
 @njit(cache=True)
-def aba_ws(parent, kind, axis, R, P, pi, g, armature, v, tau, out, V, C, Pa, U, IA, X, D, u,
-           Ia, tmp, pa, Acc):
-    """:func:`aba_kin` in the caller's workspace (no allocation: the loop's form).
+def aba_ws(kin, pi, g, armature, v, tau, out, ws):
+    """:func:`aba_kin` on ``kin = (parent, kind, axis, R, P)`` in the caller's workspace
+    ``ws`` (:func:`aba_workspace`; no allocation: the loop's form).
 
     The articulated inertias move to the parent by 3×3 blocks: with X the motion transform
     (R, p) and Ia = [[A, B], [Bᵀ, C]], XᵀIaX = [[A' + [p]×B'ᵀ − T[p]×, T], [Tᵀ, C']] where
     A' = R A Rᵀ (likewise B', C') and T = B' + [p]×C'. (``X`` and ``tmp`` are scratch.)"""
+    parent, kind, axis, R, P = kin
+    V, C, Pa, U, IA, X, D, u, Ia, tmp, pa, Acc = ws
     n = parent.size
     S6 = X[0]
     for i in range(n):

@@ -12,7 +12,25 @@ from numpy.typing import ArrayLike
 from ofsmc._validation import FloatArray, as_vector
 from ofsmc.errors import ConfigError, MeasurementError
 
-__all__ = ["Observer", "ReferenceSample"]
+__all__ = ["Observer", "ReferenceSample", "VelocityForm", "compiled_start"]
+
+
+class VelocityForm(NamedTuple):
+    """What a velocity source hands over to the compiled control sample: its code
+    (:mod:`ofsmc.observers.kernels`) and the arrays it reads (names of
+    :class:`~ofsmc.observers.kernels.VelocityConstants`; the rest are placeholders)."""
+
+    code: int
+    arrays: dict
+
+
+def compiled_start(q0: FloatArray, v0: FloatArray) -> dict[str, FloatArray]:
+    """The compiled state of a velocity source at reset (the names of
+    :class:`~ofsmc.observers.kernels.VelocityState`): Levant at ``(q0, v0)``, the difference's
+    first sample giving ``v0``, the rest zero."""
+    n = q0.size
+    return {"x": np.zeros(2 * n), "held": np.zeros(2 * n), "prev": np.zeros(n),
+            "z0": q0.copy(), "z1": v0.copy(), "vd0": v0.copy()}
 
 
 class ReferenceSample(NamedTuple):
@@ -96,6 +114,30 @@ class Observer(ABC):
     def _update(self, q_meas: FloatArray, ref: ReferenceSample | None
                 ) -> tuple[FloatArray, FloatArray]:
         """The update with a checked measurement."""
+
+    # ---------------------------------------------------------------- the compiled form
+
+    def compiled_form(self) -> VelocityForm:
+        """The source's compiled form (:class:`VelocityForm`).
+
+        Raises:
+            NoCompiledForm: this source runs only in Python (its controller steps in Python).
+        """
+        from ofsmc.errors import NoCompiledForm
+
+        raise NoCompiledForm(f"the velocity source {type(self).__name__} has no compiled form")
+
+    def compiled_start(self, q0: FloatArray, v0: FloatArray, ref: ReferenceSample
+                       ) -> dict[str, FloatArray]:
+        """Its compiled state at :meth:`reset` with ``(q0, v0)`` and the reference at t0 (the
+        same start as :meth:`reset`)."""
+        return compiled_start(q0, v0)
+
+    def load_compiled(self, state, started: bool, f_ready: bool) -> None:  # noqa: B027
+        """Take the compiled sample's state (a
+        :class:`~ofsmc.observers.kernels.VelocityState` of views; ``started``: it has seen a
+        sample; ``f_ready``: (26)'s acceleration is held), so that reading the observer after
+        compiled steps tells the truth."""
 
     def input(self, tau: FloatArray) -> None:  # noqa: B027 - optional hook
         """The torque [N·m] held over the coming sample (used by model-based observers)."""

@@ -21,8 +21,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ofsmc._validation import FloatArray, broadcast_vector, require_positive
-from ofsmc.observers.base import Observer, ReferenceSample, zeros_if_none
-from ofsmc.observers.kernels import backward_difference, levant_update
+from ofsmc.observers.base import Observer, ReferenceSample, VelocityForm, zeros_if_none
+from ofsmc.observers.kernels import DIFFERENCE, LEVANT, backward_difference, levant_update
 
 __all__ = ["BackwardDifference", "LevantConfig", "LevantDifferentiator"]
 
@@ -51,6 +51,12 @@ class BackwardDifference(Observer):
             backward_difference(q_meas, prev, self.dt, v)
         self._prev = prev
         return q_meas.copy(), v
+
+    def compiled_form(self) -> VelocityForm:
+        return VelocityForm(DIFFERENCE, {})
+
+    def load_compiled(self, state, started: bool, f_ready: bool) -> None:
+        self._prev = state.prev.copy() if started else None
 
 
 @dataclass(frozen=True)
@@ -113,6 +119,14 @@ class LevantDifferentiator(Observer):
 
     def state(self) -> dict[str, FloatArray]:
         return {"z0": self._z0.copy(), "z1": self._z1.copy()}
+
+    def compiled_form(self) -> VelocityForm:
+        k0, k1, h, substeps = self.gains()
+        return VelocityForm(LEVANT, {"k0": k0, "k1": k1, "h": h, "substeps": substeps})
+
+    def load_compiled(self, state, started: bool, f_ready: bool) -> None:
+        self._z0, self._z1 = state.z0.copy(), state.z1.copy()
+        self._held = state.held[:self.nv].copy() if started else None
 
     def state_arrays(self) -> tuple[FloatArray, ...]:
         return (self._z0, self._z1) if self._held is None else (self._z0, self._z1, self._held)

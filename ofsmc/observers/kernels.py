@@ -1,12 +1,58 @@
-"""Compiled (numba) update of the discrete linear observers (the NumPy form costs ~4 µs)."""
+"""Compiled (numba) updates of the velocity sources (the NumPy form costs ~4 µs), and their
+compiled form: the codes (defined here only), the named tuples of their constants and state,
+and :func:`velocity_source`, the one function the compiled control sample calls.
+
+A new velocity source touches its own module (its ``compiled_form``, ``compiled_start`` and
+``load_compiled``), this one (its code and branch) and the controllers' registry."""
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
+import numpy as np
 from numba import njit
 
-__all__ = ["backward_difference", "levant_update", "propagate_and_read", "velocity_source"]
+__all__ = ["DIFFERENCE", "LEVANT", "LINEAR", "MEASURED", "MODEL_BASED", "VelocityConstants",
+           "VelocityState", "backward_difference", "levant_update", "propagate_and_read",
+           "velocity_source"]
+
+#: the velocity sources' codes
+MEASURED, DIFFERENCE, LINEAR, LEVANT, MODEL_BASED = 0, 1, 2, 3, 4
+#: the velocity source's flags (slots of the compiled sample's int state)
+STARTED, F_READY = 0, 1
+
+
+class VelocityConstants(NamedTuple):
+    """A velocity source's constants: ``code``; the exact discretization ``Ad, Bd, Fd`` of
+    (9)/(26); Levant's gains ``k0, k1``, substep ``h`` and ``substeps``; for (26) its own
+    model: the tree ``model = (parent, kind, axis, rot, pos, g)``, its parameters ``pi`` and
+    ``armature``. What a code does not read is a zero-size or zero placeholder."""
+
+    code: int
+    Ad: np.ndarray
+    Bd: np.ndarray
+    Fd: np.ndarray
+    k0: np.ndarray
+    k1: np.ndarray
+    h: float
+    substeps: int
+    model: tuple
+    pi: np.ndarray
+    armature: np.ndarray
+
+
+class VelocityState(NamedTuple):
+    """A velocity source's state (views of the sample's state buffer): the observer's ``x =
+    [ê1, ê2]``; ``held`` (2n: the held ê1 or measurement, then (26)'s held acceleration);
+    the difference's ``prev``; Levant's ``z0, z1``; the initial velocity ``vd0``."""
+
+    x: np.ndarray
+    held: np.ndarray
+    prev: np.ndarray
+    z0: np.ndarray
+    z1: np.ndarray
+    vd0: np.ndarray
 
 
 @njit(cache=True)
@@ -61,41 +107,42 @@ def levant_update(z0, z1, held, k0, k1, h, substeps):
 
 
 @njit(cache=True)
-def velocity_source(vel, flags, qm, v, dt, vd0, prev, x, Ad, Bd, held, Fd, f_held, qd, qd_d,
-                    z0, z1, lev_k0, lev_k1, lev_h, lev_sub, x_out, e1, qh, vh):
-    """One sample of the velocity source ``vel`` (0 measured, 1 backward difference, 2 the
-    linear observer (9), 4 the same with its model's acceleration (26), 3 Levant), in place on
-    its state, into ``qh, vh``. ``flags[1]`` says the source has seen a sample, ``flags[2]``
-    that (26)'s acceleration term is held. The fused loop and the compiled real-time step run
-    this same function."""
+def velocity_source(vc, vs, flags, qm, vm, dt, qd, qd_d, x_out, e1, qh, vh):
+    """One sample of the velocity source ``vc`` (:class:`VelocityConstants`: its code and
+    arrays) in place on its state ``vs`` (:class:`VelocityState`), into ``qh, vh``.
+    ``flags[STARTED]`` says the source has seen a sample, ``flags[F_READY]`` that (26)'s
+    acceleration term is held (``vs.held[n:]``). The one compiled control sample runs this,
+    so the real-time step and the fused loop run the same code."""
     n = qm.size
-    if vel == 0:
+    code = vc.code
+    if code == MEASURED:
         for i in range(n):
             qh[i] = qm[i]
-            vh[i] = v[i]
-    elif vel == 1:  # backward difference; the first sample gives the initial velocity
-        if flags[1] == 0:
+            vh[i] = vm[i]
+    elif code == DIFFERENCE:  # the first sample gives the initial velocity
+        if flags[STARTED] == 0:
             for i in range(n):
-                vh[i] = vd0[i]
-                prev[i] = qm[i]
+                vh[i] = vs.vd0[i]
+                vs.prev[i] = qm[i]
         else:
-            backward_difference(qm, prev, dt, vh)
+            backward_difference(qm, vs.prev, dt, vh)
         for i in range(n):
             qh[i] = qm[i]
-        flags[1] = 1
-    elif vel == 2 or vel == 4:  # linear observer (9) [+ the model's acceleration (26)]
-        propagate_and_read(x, Ad, Bd, held, Fd, f_held, flags[1] == 1, flags[2] == 1, qm, qd,
-                           qd_d, x_out, e1, qh, vh)
+        flags[STARTED] = 1
+    elif code == LINEAR or code == MODEL_BASED:  # (9) [+ the model's acceleration (26)]
+        held = vs.held
+        propagate_and_read(vs.x, vc.Ad, vc.Bd, held, vc.Fd, held[n:], flags[STARTED] == 1,
+                           flags[F_READY] == 1, qm, qd, qd_d, x_out, e1, qh, vh)
         for i in range(2 * n):
-            x[i] = x_out[i]
+            vs.x[i] = x_out[i]
         for i in range(n):
             held[i] = e1[i]
-        flags[1] = 1
+        flags[STARTED] = 1
     else:  # Levant, Euler substeps against the held measurement
-        if flags[1] == 1:
-            levant_update(z0, z1, held, lev_k0, lev_k1, lev_h, lev_sub)
+        if flags[STARTED] == 1:
+            levant_update(vs.z0, vs.z1, vs.held, vc.k0, vc.k1, vc.h, vc.substeps)
         for i in range(n):
-            held[i] = qm[i]
-            qh[i] = z0[i]
-            vh[i] = z1[i]
-        flags[1] = 1
+            vs.held[i] = qm[i]
+            qh[i] = vs.z0[i]
+            vh[i] = vs.z1[i]
+        flags[STARTED] = 1

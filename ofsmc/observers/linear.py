@@ -23,8 +23,14 @@ import scipy.linalg
 
 from ofsmc._validation import FloatArray, broadcast_vector, require_positive
 from ofsmc.errors import ConfigError
-from ofsmc.observers.base import Observer, ReferenceSample, zeros_if_none
-from ofsmc.observers.kernels import propagate_and_read
+from ofsmc.observers.base import (
+    Observer,
+    ReferenceSample,
+    VelocityForm,
+    compiled_start,
+    zeros_if_none,
+)
+from ofsmc.observers.kernels import LINEAR, MODEL_BASED, propagate_and_read
 
 __all__ = ["LinearObserver", "LinearObserverConfig", "ModelBasedObserver", "discretize"]
 
@@ -161,6 +167,22 @@ class LinearObserver(Observer):
         e1, e2 = self.e_hat
         return {"e1_hat": e1, "e2_hat": e2}
 
+    def compiled_form(self) -> VelocityForm:
+        return VelocityForm(LINEAR, {"Ad": self.Ad, "Bd": self.Bd, "Fd": self.Fd})
+
+    def compiled_start(self, q0: FloatArray, v0: FloatArray, ref: ReferenceSample
+                       ) -> dict[str, FloatArray]:
+        """ê(0) = (q0 − q_d(t0), v0 − q̇_d(t0)), as :meth:`reset` starts."""
+        st = compiled_start(q0, v0)
+        st["x"] = np.concatenate([q0 - ref.q, v0 - ref.qd])
+        return st
+
+    def load_compiled(self, state, started: bool, f_ready: bool) -> None:
+        n = self.nv
+        self._x = state.x.copy()
+        self._e1_held = state.held[:n].copy() if started else None
+        self._f_held = state.held[n:].copy() if f_ready else None
+
 
 class ModelBasedObserver(LinearObserver):
     r"""Nonlinear model-based observer (26): observer (9) plus the model's acceleration,
@@ -177,6 +199,15 @@ class ModelBasedObserver(LinearObserver):
     def __init__(self, model, dt: float, config: LinearObserverConfig | None = None) -> None:
         super().__init__(model.nv, dt, config)
         self.model = model
+
+    def compiled_form(self) -> VelocityForm:
+        """(9)'s matrices and its own model's compiled tree (raises
+        :class:`~ofsmc.errors.TreeUnsupported` when that model does not compile)."""
+        tree = self.model.compiled_tree()
+        form = super().compiled_form()
+        form.arrays.update(model=(tree.parent, tree.kind, tree.axis, tree.rot, tree.pos,
+                                  tree.gravity), pi=tree.pi, armature=tree.armature)
+        return VelocityForm(MODEL_BASED, form.arrays)
 
     def input(self, tau: FloatArray) -> None:
         q_hat, v_hat, ref = self._last

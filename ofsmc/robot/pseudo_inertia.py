@@ -17,7 +17,7 @@ The log-det divergence of ψ(J) = −log det J,
 .. math:: d_\psi(J \,\|\, \hat J) = \log\det \hat J - \log\det J + \mathrm{tr}(\hat J^{-1} J) - 4,
 
 is ≥ 0, zero only at ``Ĵ = J``, and infinite on the boundary of the cone: the Bregman
-divergence of the physically consistent adaptation (:func:`ofsmc.control.kernels.mirror_update`).
+divergence of the physically consistent adaptation (:func:`ofsmc.control.adaptation.mirror_update`).
 Everything here is compiled (numba), for one body at a time and for a whole log.
 """
 

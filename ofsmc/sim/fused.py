@@ -7,16 +7,16 @@ observer (9) exactly discretized, or with its model's acceleration (26)), the la
 (15)–(17), OFBSMC (8), AOFBSMC (21)–(22), computed torque or PD+), torque saturation, RK4 plant
 with joint friction, logging and the divergence check — and Python only loops over chunks (about
 1 % of the run each, at least 1000 samples), so the progress bar and Ctrl-C still work. The laws
-are the same compiled functions the real-time :meth:`Controller.step
-<ofsmc.control.Controller.step>` runs (:mod:`ofsmc.control.kernels`,
-:mod:`ofsmc.observers.kernels`); only the dynamics differ (compiled RNEA instead of Pinocchio's
-calls), and they are checked against Pinocchio when the loop is built.
+are the one compiled control sample the real-time :meth:`Controller.step
+<ofsmc.control.Controller.step>` runs (:func:`ofsmc.control.sample.control_sample`, on the
+controller's own buffers): only the plant differs (compiled ABA instead of Pinocchio's calls),
+and the compiled dynamics are checked against Pinocchio when the loop is built.
 
-Which controllers run here: :func:`fused_support` says, with the reason when not. The sliding-
-mode observer's controller (27)–(28) stays on the Pinocchio path (its step is Python around
-compiled parts: W from the compiled tree, :meth:`~ofsmc.control.SMOAdaptiveController.W`); it
-is the paper's two-link comparison, not a sweep's workhorse. The model-based observer (26) runs
-here, on its own model's compiled tree.
+Which controllers run here: those whose parts hand over a compiled form
+(:func:`fused_support` says, with the reason when not). The sliding-mode observer's controller
+(27)–(28) stays on the Pinocchio path (its step is Python around compiled parts: W from the
+compiled tree, :meth:`~ofsmc.control.SMOAdaptiveController.W`); it is the paper's two-link
+comparison, not a sweep's workhorse.
 """
 
 from __future__ import annotations
@@ -24,61 +24,104 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numba
 import numpy as np
 from numba import njit
 
-from ofsmc.control.kernels import clip_into
-from ofsmc.control.law import CompiledLaw, compressed_columns, no_adaptation_box, sliding_law
+from ofsmc.control.sample import CompiledSample, compiled_support, control_sample, unpack
 from ofsmc.dynamics import tree as T
-from ofsmc.observers.kernels import velocity_source
+from ofsmc.observers.base import ReferenceSample
+from ofsmc.observers.kernels import MEASURED
 from ofsmc.robot.params import COULOMB_VELOCITY
 from ofsmc.sim.kernels import combine, stage
 
-__all__ = ["FusedPlan", "fused_args", "fused_support", "plan_fused", "run_fused",
+__all__ = ["FusedPlan", "Logs", "fused_args", "fused_support", "plan_fused", "run_fused",
            "timed_chunks", "timed_chunks_many"]
-
-#: velocity sources of the fused loop
-_VEL = {"true": 0, "difference": 1, "linear": 2, "levant": 3}
 
 
 def fused_support(controller) -> str:
-    """``""`` when the fused loop runs ``controller``, else the reason it does not."""
-    from ofsmc.control.computed_torque import ComputedTorqueController
-    from ofsmc.control.smc import SlidingModeController
-    from ofsmc.observers import (
-        BackwardDifference,
-        LevantDifferentiator,
-        LinearObserver,
-        ModelBasedObserver,
-    )
+    """``""`` when the fused loop runs ``controller``, else the reason it does not (a part
+    without a compiled form)."""
+    return compiled_support(controller)
 
-    if isinstance(controller, ComputedTorqueController):
-        pass
-    elif not isinstance(controller, SlidingModeController):
-        return f"{controller.name} (the sliding-mode observer (27)–(28)) runs on the Pinocchio path"
-    obs = controller.observer
-    if isinstance(obs, ModelBasedObserver):
-        from ofsmc.dynamics import TreeUnsupported
 
-        try:
-            obs.model.compiled_tree()
-        except TreeUnsupported as err:
-            return f"the model-based observer's model: {err}"
-    elif obs is not None and not isinstance(obs, LinearObserver | BackwardDifference |
-                                          LevantDifferentiator):
-        return f"the velocity source {type(obs).__name__} runs on the Pinocchio path"
-    if isinstance(obs, LevantDifferentiator) and obs.config.substeps < 1:
-        return "Levant without substeps"
-    return ""
+class Plant(NamedTuple):
+    """The plant's compiled tree, parameters, armature and joint friction."""
+
+    parent: np.ndarray
+    kind: np.ndarray
+    axis: np.ndarray
+    rot: np.ndarray
+    pos: np.ndarray
+    g: np.ndarray
+    pi: np.ndarray
+    armature: np.ndarray
+    damping: np.ndarray
+    coulomb: np.ndarray
+    friction: bool
+
+
+class Sensing(NamedTuple):
+    """The sensor's draws (the Pinocchio path's :class:`~ofsmc.sim.Sensor`, the same seeded
+    noise), its resolution and delay [samples], and whether the controller reads q̇."""
+
+    w_q: np.ndarray
+    w_tau: np.ndarray
+    resolution: float
+    delay: int
+    reads_velocity: bool
+
+
+class Run(NamedTuple):
+    """The reference at every sample, the period, RK4's step and substeps, the bounds."""
+
+    QD: np.ndarray
+    QDD: np.ndarray
+    QDDD: np.ndarray
+    dt: float
+    h: float
+    substeps: int
+    qmax2: float
+    vmax2: float
+
+
+class PlantState(NamedTuple):
+    """q, q̇, the delay's ring buffer and the number of samples it has seen."""
+
+    q: np.ndarray
+    v: np.ndarray
+    ring: np.ndarray
+    seen: np.ndarray
+
+
+class Logs(NamedTuple):
+    """The log buffers, one row per sample (zero rows: not logged)."""
+
+    q: np.ndarray
+    v: np.ndarray
+    q_meas: np.ndarray
+    tau_applied: np.ndarray
+    tau_cmd: np.ndarray
+    tau: np.ndarray
+    S: np.ndarray
+    theta_hat: np.ndarray
+    q_hat: np.ndarray
+    v_hat: np.ndarray
 
 
 @dataclass
 class FusedPlan:
-    """Everything the compiled loop needs, as arrays (built once per run)."""
+    """Everything the compiled loop needs, as arrays (built once per run): the plant's, the
+    controller's compiled sample (its own buffers, reset at the run's start) and its limits."""
 
-    arrays: dict
+    plant: Plant
+    sensing: Sensing
+    run: Run
+    state: PlantState
+    sample: CompiledSample
+    limits: np.ndarray
     nv: int
     p: int
 
@@ -87,103 +130,32 @@ def plan_fused(plant, controller, cfg, sensor, q0, v0) -> FusedPlan:
     """Compile the trees and gather the controller's and plant's numbers.
 
     Raises:
-        ofsmc.dynamics.TreeUnsupported: a joint the compiled tree does not know, or a mismatch
-            with Pinocchio at the check.
+        ofsmc.errors.NoCompiledForm: a part without a compiled form, a joint the compiled
+            tree does not know, or a mismatch with Pinocchio at the check.
     """
-    from ofsmc.control.computed_torque import ComputedTorqueController
-    from ofsmc.observers import (
-        BackwardDifference,
-        LevantDifferentiator,
-        LinearObserver,
-        ModelBasedObserver,
-    )
-
-    plant_robot = plant.robot
-    plant_tree = plant_robot.compiled_tree()
-    ctl_robot = controller.robot
-    ctl_tree = ctl_robot.compiled_tree()
-    nv = plant_robot.nv
-    z = np.zeros(nv)
-    obs = controller.observer
-    a: dict = {}
-    a["parent"], a["kind"], a["axis"] = plant_tree.parent, plant_tree.kind, plant_tree.axis
-    a["rot"], a["pos"], a["g"] = plant_tree.rot, plant_tree.pos, plant_tree.gravity
-    a["plant_pi"], a["plant_arm"] = plant_tree.pi, plant_tree.armature
-    a["damp"], a["coul"], a["fric"] = plant.damping, plant.coulomb, plant.friction
-    a["ctl_arm"] = ctl_tree.armature
-    is_ct = isinstance(controller, ComputedTorqueController)
-    a["law"] = (1 if controller.variant == "ct" else 2) if is_ct else 0
-    a["ct_pi"] = ctl_tree.pi
-    if is_ct:  # no θ̂: a one-entry dummy in the sliding law's slots
-        a["kp"], a["kd"] = controller.gains_pd()
-        a["lam"] = a["kfb"] = a["ksw"] = a["inv_phi"] = z
-        theta, adaptive = np.zeros(1), False
-        param = (*compressed_columns(np.zeros((10 * nv, 1))), ctl_tree.pi, 1,
-                 np.zeros(0, dtype=np.int64), z)
-        box = no_adaptation_box(1)
-    else:  # the same arrays the real-time step's compiled law takes
-        law = CompiledLaw(ctl_robot, controller.adaptation)
-        a["kp"] = a["kd"] = z
-        theta = np.ascontiguousarray(controller.theta_hat, dtype=float).copy()
-        gains = controller.gains.vectors(nv)
-        a["lam"], a["kfb"], a["ksw"] = gains[0], gains[1], gains[2]
-        a["inv_phi"] = 1.0 / gains[3]
-        adaptive, param, box = law.adaptive, law.param, law.box
-    (a["p_ptr"], a["p_row"], a["p_val"], a["pi0"], a["p_in"], a["terms"],
-     a["arm_known"]) = param
-    (a["gamma"], a["lo"], a["hi"], a["inv_delta"], a["floor"], a["ceil"], a["project"],
-     a["blocks"], a["gamma_b"]) = box
-    p = theta.size
-    a["adaptive"] = adaptive
-    a["tau_max"] = controller.limit.tau_max
-    a["limit_on"] = controller.limit.active
-    a["output_feedback"] = bool(controller.output_feedback)
-    # velocity source
-    if obs is None:
-        a["vel"] = 0
-    elif isinstance(obs, BackwardDifference):
-        a["vel"] = 1
-    elif isinstance(obs, ModelBasedObserver):  # (26): (9) plus the observer model's acceleration
-        a["vel"] = 4
-    elif isinstance(obs, LinearObserver):
-        a["vel"] = 2
-    elif isinstance(obs, LevantDifferentiator):
-        a["vel"] = 3
-    obs_tree = obs.model.compiled_tree() if isinstance(obs, ModelBasedObserver) else ctl_tree
-    a["obs_pi"], a["obs_arm"] = obs_tree.pi, obs_tree.armature
-    a["Ad"] = obs.Ad if isinstance(obs, LinearObserver) else np.zeros((2 * nv, 2 * nv))
-    a["Bd"] = obs.Bd if isinstance(obs, LinearObserver) else np.zeros((2 * nv, nv))
-    a["Fd"] = obs.Fd if isinstance(obs, LinearObserver) else np.zeros((2 * nv, nv))
-    if isinstance(obs, LevantDifferentiator):
-        k0, k1, h, sub = obs.gains()
-        a["lev_k0"], a["lev_k1"], a["lev_h"], a["lev_sub"] = k0, k1, h, sub
-    else:
-        a["lev_k0"] = a["lev_k1"] = z
-        a["lev_h"], a["lev_sub"] = 0.0, 0
-    # sensors: the same draws as the Pinocchio path's Sensor
-    n = cfg.samples
-    a["w_q"] = sensor.w_q if sensor.w_q is not None else np.zeros((0, nv))
-    a["w_tau"] = sensor.w_tau if sensor.w_tau is not None else np.zeros((0, nv))
-    res = sensor.resolution
-    a["res"] = 0.0 if res is None else float(res)
-    a["delay"] = int(cfg.noise.delay)
-    # the reference at every sample
-    a["QD"], a["QDD"], a["QDDD"] = reference_table(controller.reference, n, cfg.dt)
-    a["dt"], a["h"], a["substeps"] = cfg.dt, cfg.dt / cfg.substeps, int(cfg.substeps)
-    a["qmax2"], a["vmax2"] = cfg.max_position ** 2, cfg.max_velocity ** 2
-    a["max_meas"] = float(controller.max_position)
-    # state
-    st = {"q": q0.copy(), "v": v0.copy(), "theta": theta, "x": np.zeros(2 * nv),
-          "held": np.zeros(2 * nv), "prev": np.zeros(nv), "z0": q0.copy(), "z1": np.zeros(nv),
-          "buf": np.zeros((a["delay"] + 1, nv)), "flags": np.zeros(4, dtype=np.int64)}
-    ref0 = (a["QD"][0], a["QDD"][0])
+    tree = plant.robot.compiled_tree()
+    nv = plant.robot.nv
+    sample = CompiledSample(controller)
+    ref0 = controller.reference(0.0)
     v_obs0 = ref0[1].copy() if cfg.v0 is None else v0.copy()
-    if a["vel"] in (2, 4):  # the linear observer (9) and the model-based one (26): ê(0)
-        st["x"] = np.concatenate([q0 - ref0[0], v_obs0 - ref0[1]])
-    st["z1"] = v_obs0.copy()
-    st["vd0"] = v_obs0.copy()
-    a["state"] = st
-    return FusedPlan(a, nv, p)
+    theta = getattr(controller, "theta_hat", np.zeros(0))
+    sample.reset(q0.copy(), v_obs0, ReferenceSample(*ref0), 0.0, theta)
+    n = cfg.samples
+    res = sensor.resolution
+    QD, QDD, QDDD = reference_table(controller.reference, n, cfg.dt)
+    delay = int(cfg.noise.delay)
+    return FusedPlan(
+        plant=Plant(tree.parent, tree.kind, tree.axis, tree.rot, tree.pos, tree.gravity,
+                    tree.pi, tree.armature, plant.damping, plant.coulomb, bool(plant.friction)),
+        sensing=Sensing(sensor.w_q if sensor.w_q is not None else np.zeros((0, nv)),
+                        sensor.w_tau if sensor.w_tau is not None else np.zeros((0, nv)),
+                        0.0 if res is None else float(res), delay,
+                        sample.vel == MEASURED),
+        run=Run(QD, QDD, QDDD, cfg.dt, cfg.dt / cfg.substeps, int(cfg.substeps),
+                cfg.max_position ** 2, cfg.max_velocity ** 2),
+        state=PlantState(q0.copy(), v0.copy(), np.zeros((delay + 1, nv)),
+                         np.zeros(1, dtype=np.int64)),
+        sample=sample, limits=controller.limits, nv=nv, p=sample.p)
 
 
 def reference_table(reference, n: int, dt: float) -> tuple[np.ndarray, ...]:
@@ -192,24 +164,12 @@ def reference_table(reference, n: int, dt: float) -> tuple[np.ndarray, ...]:
 
 
 def fused_args(plan: FusedPlan, logs: dict) -> tuple:
-    """The arguments of the compiled loop after ``(k0, k1)``: the plan's arrays, its state and
-    the log buffers (one tuple, also the item of a batch)."""
-    a, st = plan.arrays, plan.arrays["state"]
-    return (a["parent"], a["kind"], a["axis"], a["rot"], a["pos"], a["g"], a["plant_pi"],
-        a["plant_arm"], a["damp"], a["coul"], a["fric"], a["ctl_arm"], a["law"], a["kp"],
-        a["kd"], a["ct_pi"], a["p_ptr"], a["p_row"], a["p_val"], a["pi0"], a["p_in"],
-        a["terms"], a["arm_known"], a["lam"],
-        a["kfb"], a["ksw"], a["inv_phi"], a["adaptive"], a["gamma"], a["lo"], a["hi"],
-        a["inv_delta"], a["floor"], a["ceil"], a["project"], a["blocks"], a["gamma_b"],
-        a["tau_max"], a["limit_on"],
-        a["output_feedback"], a["vel"], a["Ad"], a["Bd"], a["Fd"], a["lev_k0"], a["lev_k1"],
-        a["lev_h"], a["lev_sub"], a["obs_pi"], a["obs_arm"], a["w_q"], a["w_tau"], a["res"],
-        a["delay"], a["QD"],
-        a["QDD"], a["QDDD"], a["dt"], a["h"], a["substeps"], a["qmax2"], a["vmax2"],
-        a["max_meas"], st["q"], st["v"], st["theta"], st["x"], st["held"], st["prev"],
-        st["z0"], st["z1"], st["buf"], st["flags"], st["vd0"], logs["q"], logs["v"],
-        logs["q_meas"], logs["tau_applied"], logs["tau_cmd"], logs["tau"], logs["S"],
-        logs["theta_hat"], logs["q_hat"], logs["v_hat"])
+    """The arguments of the compiled loop after ``(k0, k1)`` (one tuple, also the item of a
+    batch)."""
+    cs = plan.sample
+    return (plan.plant, plan.sensing, plan.run, plan.state,
+            (cs.F, cs.I, cs.X, cs.XI, cs.W, cs.out), plan.limits,
+            Logs(*(logs[k] for k in Logs._fields)))
 
 
 def run_fused(plan: FusedPlan, logs: dict, k0: int, k1: int) -> tuple[int, int]:
@@ -292,163 +252,95 @@ def _chunk_many(args, limit, n, codes, k_done):
 
 
 @njit(cache=True)
-def _accel(parent, kind, axis, rot, pos, g, pi, arm, damp, coul, fric, q, v, tau, out, ws):
-    """The plant's acceleration under the held torque minus its joint friction."""
-    R, P, net, V, C, Pa, U, IA, X, D, u, Ia, tmp, pa, Acc = ws
-    n = q.size
-    for i in range(n):
-        net[i] = tau[i]
-        if fric:
-            net[i] -= damp[i] * v[i] + coul[i] * math.tanh(v[i] / COULOMB_VELOCITY)
-    T.joint_transforms(parent, kind, axis, rot, pos, q, R, P)
-    T.aba_ws(parent, kind, axis, R, P, pi, g, arm, v, net, out, V, C, Pa, U, IA, X, D, u, Ia,
-             tmp, pa, Acc)
+def _chunk_many(args, limit, n, codes, k_done):
+    """Advance each loop of the batch to sample ``min(limit, n[i])`` unless it has stopped."""
+    for i in range(len(args)):
+        if codes[i] != 0 or k_done[i] >= n[i]:
+            continue
+        code, k = _chunk(k_done[i], min(limit, n[i]), *args[i])
+        codes[i] = code
+        k_done[i] = k
 
 
 @njit(cache=True)
-def _chunk(k0, k1, parent, kind, axis, rot, pos, g, plant_pi, plant_arm, damp, coul, fric,
-           ctl_arm, law, kp, kd, ct_pi, p_ptr, p_row, p_val, pi0, p_in, terms, arm_known, lam,
-           kfb, ksw, inv_phi,
-           adaptive, gamma, lo, hi, inv_delta, floor, ceil, project, blocks, gamma_b, tau_max,
-           limit_on,
-           output_feedback, vel, Ad, Bd, Fd, lev_k0, lev_k1, lev_h, lev_sub, obs_pi, obs_arm,
-           w_q, w_tau, res,
-           delay, QD, QDD, QDDD, dt, h, substeps, qmax2, vmax2, max_meas, q, v, theta, x, held,
-           prev, z0, z1, buf, flags, vd0, L_q, L_v, L_qm, L_ta, L_tcmd, L_tau, L_S, L_th, L_qh,
-           L_vh):
+def _accel(pl, q, v, tau, out, R, P, net, ws):
+    """The plant's acceleration under the held torque minus its joint friction."""
+    for i in range(q.size):
+        net[i] = tau[i]
+        if pl.friction:
+            net[i] -= pl.damping[i] * v[i] + pl.coulomb[i] * math.tanh(v[i] / COULOMB_VELOCITY)
+    T.joint_transforms(pl.parent, pl.kind, pl.axis, pl.rot, pl.pos, q, R, P)
+    T.aba_ws((pl.parent, pl.kind, pl.axis, R, P), pl.pi, pl.g, pl.armature, v, net, out, ws)
+
+
+@njit(cache=True)
+def _chunk(k0, k1, pl, se, run, st, ctl, lim, L):
+    """Samples ``[k0, k1)``: sensor → the compiled control sample → logs → RK4 plant."""
+    c, s, w, o = unpack(*ctl)
+    q, v = st.q, st.v
     n = q.size
-    p = theta.size
-    R, Pm = np.empty((n, 3, 3)), np.empty((n, 3))
-    qm, qh, vh, S, vr, ar, w1, w2 = (np.empty(n), np.empty(n), np.empty(n), np.empty(n),
-                                     np.empty(n), np.empty(n), np.empty(n), np.empty(n))
-    model_tau, tau_cmd, tau, ta = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
-    pi_hat = np.empty(pi0.size)
-    gfull = np.empty(pi0.size)
-    grad = np.empty(p)
-    new_theta = np.empty(p)
-    x_out, e1 = np.empty(2 * n), np.empty(n)
-    qs, vs = np.empty(n), np.empty(n)
+    qm, ta, qs, vs = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
     a1, a2, a3, a4 = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
     q2, v2, q3, v3, q4, v4 = (np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n),
                               np.empty(n))
-    zero = np.zeros(n)
-    nog = np.zeros(3)
-    f_held = held[n:] if held.size > n else np.zeros(n)  # (26)'s held acceleration term
-    # workspaces: the dynamics allocate nothing per sample
-    ws = (np.empty((n, 3, 3)), np.empty((n, 3)), np.empty(n), np.empty((n, 6)),
-          np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6, 6)),
-          np.empty((n, 6, 6)), np.empty(n), np.empty(n), np.empty((6, 6)), np.empty((6, 6)),
-          np.empty(6), np.empty((n, 6)))
-    Vw, Aw, Fw, Xw = np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6))
-    ww, tw = np.empty(n), np.empty(n)
-    # the parameterization's P by columns (its nonzeros only: masses, payload and full are
-    # selections or scalings of π's entries)
+    R, P, net = np.empty((n, 3, 3)), np.empty((n, 3)), np.empty(n)
+    ws = T.aba_workspace(n)  # the plant's: the dynamics allocate nothing per sample
+    none = np.zeros(0)
+    delay = se.delay
     for k in range(k0, k1):
-        qd, qd_d, qdd_d = QD[k], QDD[k], QDDD[k]
         # -------------------------------------------------- sensor
         for i in range(n):
             y = q[i]
-            if w_q.shape[0] > 0:
-                y = y + w_q[k, i]
-            if res > 0.0:
-                y = np.round(y / res) * res
+            if se.w_q.shape[0] > 0:
+                y = y + se.w_q[k, i]
+            if se.resolution > 0.0:
+                y = np.round(y / se.resolution) * se.resolution
             qm[i] = y
-        if delay > 0:  # ring buffer of the last delay + 1 samples; flags[0] = samples seen
-            slot = flags[0] % (delay + 1)
+        if delay > 0:  # ring buffer of the last delay + 1 samples
+            slot = st.seen[0] % (delay + 1)
             for i in range(n):
-                buf[slot, i] = qm[i]
-            seen = flags[0] + 1
-            flags[0] = seen
-            oldest = (seen - 1 - delay) if seen > delay else 0
-            oslot = oldest % (delay + 1)
+                st.ring[slot, i] = qm[i]
+            seen = st.seen[0] + 1
+            st.seen[0] = seen
+            oslot = ((seen - 1 - delay) if seen > delay else 0) % (delay + 1)
             for i in range(n):
-                qm[i] = buf[oslot, i]
-        bad = False
+                qm[i] = st.ring[oslot, i]
+        # -------------------------------------------------- the control sample
         for i in range(n):
-            if not (abs(qm[i]) <= max_meas):
-                bad = True
-        if bad:
+            o.q_d[i] = run.QD[k, i]
+            o.qd_d[i] = run.QDD[k, i]
+            o.qdd_d[i] = run.QDDD[k, i]
+        code = control_sample(k * run.dt, math.nan, qm, v if se.reads_velocity else none, lim,
+                              True, c, s, w, o)
+        if code != 0:  # refused: θ̂ keeps its last value (the log up to k is kept)
             return 2, k
-        # -------------------------------------------------- velocity source
-        velocity_source(vel, flags, qm, v, dt, vd0, prev, x, Ad, Bd, held, Fd, f_held, qd, qd_d,
-                        z0, z1, lev_k0, lev_k1, lev_h, lev_sub, x_out, e1, qh, vh)
-        qu = qh if output_feedback else qm
-        # -------------------------------------------------- the law
-        T.joint_transforms(parent, kind, axis, rot, pos, qm, R, Pm)
-        if law == 0:
-            for c in range(p):
-                L_th[k, c] = theta[c]
-            sliding_law(parent, kind, axis, R, Pm, g, qu, vh, qd, qd_d, qdd_d, lam, kfb, ksw,
-                        inv_phi, p_ptr, p_row, p_val, pi0, p_in, terms, arm_known, theta,
-                        adaptive, gamma, lo, hi, inv_delta, floor, ceil, project, blocks, gamma_b,
-                        dt, S, tau_cmd, new_theta, vr, ar, w1, w2, pi_hat, model_tau, gfull, grad,
-                        Vw, Aw, Fw, Xw, ww, tw, zero, nog)
-            for i in range(n):
-                L_S[k, i] = S[i]
-        elif law == 2:  # PD+: M̂ q̈_d + Ĉ(q, q̇) q̇_d + ĝ − K_p e1 − K_d e2
-            for i in range(n):
-                vr[i] = qd_d[i]
-                ar[i] = qdd_d[i]
-            T.slotine_li_ws(parent, kind, axis, R, Pm, ct_pi, g, vh, vr, ar, model_tau, Vw, Aw,
-                            Fw, ww, tw)
-            for i in range(n):
-                tau_cmd[i] = model_tau[i] + ctl_arm[i] * ar[i] - kp[i] * (qu[i] - qd[i]) \
-                    - kd[i] * (vh[i] - qd_d[i])
-        else:  # computed torque: M̂(q)(q̈_d − K_d e2 − K_p e1) + Ĉ(q, q̇)q̇ + ĝ
-            for i in range(n):
-                ar[i] = qdd_d[i] - kd[i] * (vh[i] - qd_d[i]) - kp[i] * (qu[i] - qd[i])
-            T.rnea_kin(parent, kind, axis, R, Pm, ct_pi, g, vh, ar, tau_cmd)
-            for i in range(n):
-                tau_cmd[i] += ctl_arm[i] * ar[i]
-        finite = True
+        # -------------------------------------------------- logs
+        for c_ in range(L.theta_hat.shape[1] if L.theta_hat.shape[0] > 0 else 0):
+            L.theta_hat[k, c_] = o.theta[c_]
         for i in range(n):
-            if not math.isfinite(tau_cmd[i]):
-                finite = False
-        if law == 0 and adaptive:
-            for c in range(p):
-                if not math.isfinite(new_theta[c]):
-                    finite = False
-        if not finite:  # refused: θ̂ keeps its last finite value (the log up to k is kept)
-            return 2, k
-        if law == 0 and adaptive:
-            for c in range(p):
-                theta[c] = new_theta[c]
-        if limit_on:
-            clip_into(tau_cmd, tau_max, tau)
-        else:
-            for i in range(n):
-                tau[i] = tau_cmd[i]
-        for i in range(n):
-            ta[i] = tau[i] + (w_tau[k, i] if w_tau.shape[0] > 0 else 0.0)
-            L_q[k, i] = q[i]
-            L_v[k, i] = v[i]
-            L_qm[k, i] = qm[i]
-            L_ta[k, i] = ta[i]
-            L_tcmd[k, i] = tau_cmd[i]
-            L_tau[k, i] = tau[i]
-            if vel != 0:
-                L_qh[k, i] = qh[i]
-                L_vh[k, i] = vh[i]
-        if vel == 4:  # (26): the observer model's acceleration under τ, held over the sample
-            _accel(parent, kind, axis, rot, pos, g, obs_pi, obs_arm, damp, coul, False, qh, vh,
-                   tau, f_held, ws)
-            for i in range(n):
-                f_held[i] -= qdd_d[i]
-            flags[2] = 1
+            ta[i] = o.tau[i] + (se.w_tau[k, i] if se.w_tau.shape[0] > 0 else 0.0)
+            L.q[k, i] = q[i]
+            L.v[k, i] = v[i]
+            L.q_meas[k, i] = qm[i]
+            L.tau_applied[k, i] = ta[i]
+            L.tau_cmd[k, i] = o.tau_cmd[i]
+            L.tau[k, i] = o.tau[i]
+            if L.S.shape[0] > 0:
+                L.S[k, i] = o.S[i]
+            if L.q_hat.shape[0] > 0:
+                L.q_hat[k, i] = o.q_hat[i]
+                L.v_hat[k, i] = o.v_hat[i]
         # -------------------------------------------------- plant: RK4 substeps
-        for _ in range(substeps):  # RK4, the same stage arithmetic as the Pinocchio path
+        h = run.h
+        for _ in range(run.substeps):  # RK4, the same stage arithmetic as the Pinocchio path
             hh = 0.5 * h
-            _accel(parent, kind, axis, rot, pos, g, plant_pi, plant_arm, damp, coul, fric, q,
-                   v, ta, a1, ws)
+            _accel(pl, q, v, ta, a1, R, P, net, ws)
             stage(q, v, v, a1, hh, q2, v2)
-            _accel(parent, kind, axis, rot, pos, g, plant_pi, plant_arm, damp, coul, fric, q2,
-                   v2, ta, a2, ws)
+            _accel(pl, q2, v2, ta, a2, R, P, net, ws)
             stage(q, v, v2, a2, hh, q3, v3)
-            _accel(parent, kind, axis, rot, pos, g, plant_pi, plant_arm, damp, coul, fric, q3,
-                   v3, ta, a3, ws)
+            _accel(pl, q3, v3, ta, a3, R, P, net, ws)
             stage(q, v, v3, a3, h, q4, v4)
-            _accel(parent, kind, axis, rot, pos, g, plant_pi, plant_arm, damp, coul, fric, q4,
-                   v4, ta, a4, ws)
+            _accel(pl, q4, v4, ta, a4, R, P, net, ws)
             combine(q, v, v2, v3, v4, a1, a2, a3, a4, h, qs, vs)
             for i in range(n):
                 q[i] = qs[i]
@@ -458,6 +350,6 @@ def _chunk(k0, k1, parent, kind, axis, rot, pos, g, plant_pi, plant_arm, damp, c
         for i in range(n):
             qq += q[i] * q[i]
             vv += v[i] * v[i]
-        if not (qq <= qmax2 and vv <= vmax2):
+        if not (qq <= run.qmax2 and vv <= run.vmax2):
             return 1, k + 1
     return 0, k1

@@ -234,7 +234,7 @@ def simulate_many(runs: list[tuple], *, progress: Callable[[int, int], None] | N
                   ) -> list[Result]:
     """Run several closed loops ``(plant_robot, controller, config, meta[, plant])``; those on the
     compiled path go through **one** compiled call per chunk (their loops side by side in
-    :func:`ofsmc.sim.fused.run_fused_many`), the others one after the other. The results are
+    :func:`ofsmc.sim.fused.timed_chunks_many`), the others one after the other. The results are
     those :func:`simulate` gives each run alone (the same arithmetic, sample by sample).
     ``progress(k, n)`` follows the compiled batch. An interrupt marks every unfinished run
     ``interrupted`` (logs kept)."""
@@ -545,25 +545,19 @@ def _run_compiled_many(preps: list, progress) -> list[tuple]:
 
 def _compiled_setup(plant, controller, cfg, sensor, q, v, logs, extra):
     """The fused plan of a run and its log buffers (the controller's go into ``extra``)."""
-    from ofsmc.control.computed_torque import ComputedTorqueController
     from ofsmc.sim.fused import plan_fused
 
     n, nv = cfg.samples, plant.nv
     plan = plan_fused(plant, controller, cfg, sensor, q, v)
-    a = plan.arrays
-    extra["q_d"], extra["qd_d"], extra["qdd_d"] = a["QD"], a["QDD"], a["QDDD"]
-    has_obs = a["vel"] != 0
-    sliding = not isinstance(controller, ComputedTorqueController)
+    extra["q_d"], extra["qd_d"], extra["qdd_d"] = plan.run.QD, plan.run.QDD, plan.run.QDDD
+    keys = plan.sample.keys  # the signals the controller's sample has
+    rows = {k: n if k in keys else 0 for k in ("S", "theta_hat", "q_hat", "v_hat")}
     buffers = {"tau_cmd": np.empty((n, nv)), "tau": np.empty((n, nv)),
-               "S": np.empty((n, nv) if sliding else (0, nv)),
-               "theta_hat": np.empty((n, plan.p) if sliding else (0, plan.p)),
-               "q_hat": np.empty((n, nv) if has_obs else (0, nv)),
-               "v_hat": np.empty((n, nv) if has_obs else (0, nv))}
-    if has_obs:
-        extra["q_hat"], extra["v_hat"] = buffers["q_hat"], buffers["v_hat"]
-    if sliding:
-        extra["S"], extra["theta_hat"] = buffers["S"], buffers["theta_hat"]
-    extra["tau_cmd"], extra["tau"] = buffers["tau_cmd"], buffers["tau"]
+               "S": np.empty((rows["S"], nv)), "theta_hat": np.empty((rows["theta_hat"], plan.p)),
+               "q_hat": np.empty((rows["q_hat"], nv)), "v_hat": np.empty((rows["v_hat"], nv))}
+    for k in ("q_hat", "v_hat", "S", "theta_hat", "tau_cmd", "tau"):
+        if k in keys:
+            extra[k] = buffers[k]
     all_logs = dict(logs)
     all_logs.update(buffers)
     return plan, all_logs
@@ -571,8 +565,6 @@ def _compiled_setup(plant, controller, cfg, sensor, q, v, logs, extra):
 
 def _compiled_outcome(plan, controller, cfg, code: int, k_done: int, wall: float) -> tuple:
     """``(status, message, k_done, wall)`` of a fused run from its kernel's code."""
-    from ofsmc.control.computed_torque import ComputedTorqueController
-
     status, message, dt = "ok", "", cfg.dt
     if code == 1:
         status = "diverged"
@@ -585,8 +577,8 @@ def _compiled_outcome(plan, controller, cfg, code: int, k_done: int, wall: float
         message = (f"the controller rejected the sample at t = {k_done * dt:.4f} s: the "
                    "measurement is beyond the plausible range or the torque or θ̂ is not finite")
         log.warning("%s: %s", controller.name, message, extra=DIVERGED)
-    if not isinstance(controller, ComputedTorqueController):
-        controller.theta_hat = plan.arrays["state"]["theta"].copy()
+    if plan.p:  # the run's last θ̂ becomes the controller's
+        controller.theta_hat = plan.sample.theta.copy()
     return status, message, k_done, wall
 
 
