@@ -86,7 +86,7 @@ def load_robot(
                           "'repair' (move them to the nearest physical inertia)")
     repairs = repair_inertias(model, what=str(src.urdf)) if inertia == "repair" else []
     if theta is not None:
-        from ofsmc.ident import parameters_pi, read_parameters
+        from ofsmc.robot.params_file import parameters_pi, read_parameters
 
         data = read_parameters(theta)
         probe = Robot(model, src, params="full", lock=lock_map)

@@ -1,0 +1,61 @@
+"""The fused loop's real-time factor of two source trees, measured in the same run.
+
+``python benchmarks/compare_trees.py BEFORE AFTER [--rounds 5]`` runs the 1 kHz AOFBSMC closed
+loop (5 s, RK4, full logging; the robots of :mod:`bench_sim`) once per round and robot in a
+fresh process for each tree (``PYTHONPATH`` set to it), the trees alternating so that machine
+load hits both alike, and prints the median real-time factor of each and their ratio. Use it
+before and after a change of the hot path (``git archive`` each revision into a folder).
+A first untimed round in each tree warms its numba cache.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import statistics
+import subprocess
+import sys
+
+CASES = [("panda", "masses"), ("panda", "full"), ("two_link_planar", "masses"),
+         ("ur5", "masses"), ("kinova", "masses")]
+_SNIPPET = r"""
+import dataclasses, json, sys
+from ofsmc.scenarios import default_scenario, run_scenario
+robot, params = sys.argv[1], sys.argv[2]
+scn = default_scenario(robot, "aofbsmc")
+scn = dataclasses.replace(scn, params=params, sim=dataclasses.replace(scn.sim, duration=5.0))
+res = run_scenario(scn, design=False)
+assert res.status == "ok" and res.meta["path"] == "compiled", res.meta["path"]
+print(json.dumps(res.meta["real_time_factor"]))
+"""
+
+
+def rtf(tree: str, robot: str, params: str) -> float:
+    env = dict(os.environ, PYTHONPATH=os.path.abspath(tree), OPENBLAS_NUM_THREADS="1")
+    out = subprocess.run([sys.executable, "-c", _SNIPPET, robot, params], env=env,
+                         capture_output=True, text=True, check=True, cwd=os.path.abspath(tree))
+    return float(json.loads(out.stdout.strip().splitlines()[-1]))
+
+
+def main(argv: list[str]) -> int:
+    rounds = int(argv[argv.index("--rounds") + 1]) if "--rounds" in argv else 5
+    trees = [a for a in argv if not a.startswith("--") and not a.isdigit()][:2]
+    if len(trees) != 2:
+        print(__doc__)
+        return 2
+    for tree in trees:  # warm each tree's numba cache
+        rtf(tree, "two_link_planar", "masses")
+    got = {(t, c): [] for t in trees for c in CASES}
+    for _ in range(rounds):
+        for case in CASES:
+            for tree in trees:
+                got[(tree, case)].append(rtf(tree, *case))
+    print(f"{'robot':16s} {'params':7s} {'before':>9s} {'after':>9s} {'ratio':>6s}")
+    for case in CASES:
+        b, a = (statistics.median(got[(t, case)]) for t in trees)
+        print(f"{case[0]:16s} {case[1]:7s} {b:8.1f}× {a:8.1f}× {a / b:6.3f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main(sys.argv[1:]))
