@@ -5,7 +5,9 @@ loop (5 s, RK4, full logging; the robots of :mod:`bench_sim`) once per round and
 fresh process for each tree (``PYTHONPATH`` set to it), the trees alternating so that machine
 load hits both alike, and prints the median real-time factor of each and their ratio. Use it
 before and after a change of the hot path (``git archive`` each revision into a folder).
-A first untimed round in each tree warms its numba cache.
+Each tree gets a fresh numba cache folder, filled by one untimed warm-up run (so neither
+tree runs on kernels an earlier session compiled in another order). ``--cases
+two_link_planar:masses,panda:full`` picks the cases.
 """
 
 from __future__ import annotations
@@ -30,8 +32,16 @@ print(json.dumps(res.meta["real_time_factor"]))
 """
 
 
+_CACHES: dict[str, str] = {}
+
+
 def rtf(tree: str, robot: str, params: str) -> float:
-    env = dict(os.environ, PYTHONPATH=os.path.abspath(tree), OPENBLAS_NUM_THREADS="1")
+    if tree not in _CACHES:
+        import tempfile
+
+        _CACHES[tree] = tempfile.mkdtemp(prefix="ofsmc-compare-")
+    env = dict(os.environ, PYTHONPATH=os.path.abspath(tree), OPENBLAS_NUM_THREADS="1",
+               NUMBA_CACHE_DIR=_CACHES[tree])
     out = subprocess.run([sys.executable, "-c", _SNIPPET, robot, params], env=env,
                          capture_output=True, text=True, check=True, cwd=os.path.abspath(tree))
     return float(json.loads(out.stdout.strip().splitlines()[-1]))
@@ -39,19 +49,24 @@ def rtf(tree: str, robot: str, params: str) -> float:
 
 def main(argv: list[str]) -> int:
     rounds = int(argv[argv.index("--rounds") + 1]) if "--rounds" in argv else 5
-    trees = [a for a in argv if not a.startswith("--") and not a.isdigit()][:2]
+    cases = CASES
+    if "--cases" in argv:
+        cases = [tuple(c.split(":")) for c in argv[argv.index("--cases") + 1].split(",")]
+    skip = {argv[i + 1] for i, a in enumerate(argv) if a in ("--rounds", "--cases")}
+    trees = [a for a in argv if not a.startswith("--") and a not in skip][:2]
     if len(trees) != 2:
         print(__doc__)
         return 2
     for tree in trees:  # warm each tree's numba cache
-        rtf(tree, "two_link_planar", "masses")
-    got = {(t, c): [] for t in trees for c in CASES}
+        for case in cases:
+            rtf(tree, *case)
+    got = {(t, c): [] for t in trees for c in cases}
     for _ in range(rounds):
-        for case in CASES:
+        for case in cases:
             for tree in trees:
                 got[(tree, case)].append(rtf(tree, *case))
     print(f"{'robot':16s} {'params':7s} {'before':>9s} {'after':>9s} {'ratio':>6s}")
-    for case in CASES:
+    for case in cases:
         b, a = (statistics.median(got[(t, case)]) for t in trees)
         print(f"{case[0]:16s} {case[1]:7s} {b:8.1f}× {a:8.1f}× {a / b:6.3f}")
     return 0

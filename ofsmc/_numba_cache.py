@@ -6,6 +6,15 @@ that inlines one from another module keeps running the old code after that modul
 size and modification time makes any edit start from a clean cache (the first process then
 compiles again, ~15 s), and an unchanged install reuses its kernels. ``NUMBA_CACHE_DIR`` set by
 the user wins.
+
+**Internal kernels are not cached** (``cache=False``): a cached kernel's machine code is fixed
+when it is compiled, and a callee that was loaded from the cache (compiled by an earlier
+process) can only be called, not inlined. Measured on the fused loop (two-link, 1 kHz): 6.1
+µs per sample when ``_chunk`` was compiled with its callees, 10.5 µs when the tree's passes had
+been cached first by another process — for every later run of that cache. The tree's passes
+(``_forward``, ``_backward``, the Slotine–Li and articulated-body workspaces' functions) and the
+plant's ``_accel`` are therefore compiled with whichever cached entry point calls them, so the
+entry's cached code is the same whatever ran first.
 """
 
 from __future__ import annotations

@@ -85,3 +85,25 @@ def inverse_dynamics_csv(robot, path: Path, seconds: float = 20.0, reference=Non
     np.savetxt(path, np.column_stack([t, Q, T]), delimiter=",", fmt="%.17g", header=header,
                comments="")
     return path
+
+
+URDF_DIR = Path(__file__).resolve().parents[1] / "models" / "urdf"
+TWO_LINK = (URDF_DIR / "two_link_planar.urdf").read_text()
+THREE_LINK = (URDF_DIR / "three_link_planar_vertical.urdf").read_text()
+
+
+def urdf_file(folder: Path, text: str, name: str = "r.urdf") -> Path:
+    """``text`` written as ``folder/name``."""
+    path = folder / name
+    path.write_text(text)
+    return path
+
+
+def two_link_controller(name: str, velocity: str = "true"):
+    """A controller of the registry on the two-link (masses), for the square-wave reference."""
+    from ofsmc.control import ControllerSpec, make_controller
+    from ofsmc.reference import FilteredSquareWave
+
+    robot = get_robot("two_link_planar", "masses")
+    return make_controller(ControllerSpec(name=name, velocity=velocity), robot,
+                           FilteredSquareWave(2), 1e-3)

@@ -3,14 +3,23 @@
 from __future__ import annotations
 
 import json
+import re
+import socket
+import threading
+import time
 from pathlib import Path
 
 import pytest
+from conftest import TWO_LINK, assert_one_line_error, cli, urdf_file
 
 from ofsmc.bench import RowCache, make_rows, run_rows
+from ofsmc.bench.executors import check_address
 from ofsmc.bench.sweep import TIMING_FIELDS
 from ofsmc.cli import main
-from ofsmc.errors import ConfigError
+from ofsmc.errors import (
+    ConfigError,
+    OfsmcError,
+)
 
 ROWS = dict(robots=["two_link_planar", "ur5"], controllers=["asmc", "aofbsmc"], seeds=2,
             noise=(1.0,), mismatch=(0.5,), duration=0.5)
@@ -129,3 +138,98 @@ def test_unreachable_scheduler_is_a_clear_error() -> None:
     with pytest.raises(OfsmcError, match="cannot reach the Dask scheduler"):
         run_rows(make_rows(**ROWS)[:1], executor="dask", scheduler="tcp://127.0.0.1:1",
                  connect_timeout=2.0)
+
+
+def test_cache_key_follows_the_urdf_content(tmp_path: Path):
+    path = urdf_file(tmp_path, TWO_LINK)
+    row = make_rows([str(path)], ["smc"], duration=0.05)[0]
+    before = row.key()
+    assert row.key() == before
+    path.write_text(TWO_LINK.replace('<mass value="10" />', '<mass value="11" />', 1))
+    assert row.key() != before
+
+
+@pytest.mark.parametrize("content", ["[]", "{}", '"a string"', "{not json",
+                                     '{"robot": "two_link_planar", "controller": "smc", '
+                                     '"seed": 0, "status": "interrupted", "diverged": false, '
+                                     '"t_end": 0.01, "rms_error": 0, "rms_error_joints": [0]}'])
+def test_invalid_cache_files_are_run_again(content, tmp_path: Path, caplog):
+    rows = make_rows(["two_link_planar"], ["smc"], duration=0.05)
+    cache = RowCache(tmp_path)
+    (tmp_path / f"{rows[0].key()}.json").write_text(content)
+    with caplog.at_level("WARNING", logger="ofsmc"):
+        table = run_rows(rows, cache=cache)
+    assert "the row runs again" in caplog.text
+    assert table[0]["status"] == "ok" and table[0]["t_end"] == pytest.approx(0.05)
+    assert json.loads((tmp_path / f"{rows[0].key()}.json").read_text())["row"]["status"] == "ok"
+
+
+def test_a_hand_edited_cache_row_is_no_result(tmp_path: Path, caplog):
+    rows = make_rows(["two_link_planar"], ["smc"], duration=0.05)
+    cache = RowCache(tmp_path)
+    first = run_rows(rows, cache=cache)[0]
+    path = tmp_path / f"{rows[0].key()}.json"
+    stored = json.loads(path.read_text())
+    stored["row"]["rms_error"] = 1e-9  # a better number, typed in
+    path.write_text(json.dumps(stored))
+    with caplog.at_level("WARNING", logger="ofsmc"):
+        again = run_rows(rows, cache=cache)[0]
+    assert "does not match its digest" in caplog.text
+    assert again["rms_error"] == first["rms_error"] != 1e-9
+
+
+def test_a_cache_folder_below_a_file_is_one_line(tmp_path: Path, capsys):
+    (tmp_path / "f").write_text("x")
+    code, _, err = cli(["bench", "--robots", "two_link_planar", "--controllers", "smc",
+                        "--duration", "0.05", "--cache", str(tmp_path / "f" / "c")], capsys)
+    assert code == 2
+    assert_one_line_error(err, "cannot make the cache folder")
+
+
+@pytest.mark.parametrize("address", ["127.0.0.1", "not a url", "tcp://", "tcp://h:99999"])
+def test_scheduler_address_is_checked(address, capsys):
+    with pytest.raises(ConfigError, match=r"expected \[tcp://\]HOST:PORT"):
+        check_address(address)
+    code, _, err = cli(["bench", "--robots", "two_link_planar", "--controllers", "smc",
+                        "--executor", "dask", "--scheduler", address, "--cache", "none"], capsys)
+    assert code == 2
+    assert_one_line_error(err, "is not a scheduler address")
+
+
+def test_a_silent_scheduler_fails_within_the_timeout():
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen(8)
+    port = server.getsockname()[1]
+    accepted = []
+
+    def accept():  # accept TCP and never answer
+        while True:
+            try:
+                accepted.append(server.accept()[0])
+            except OSError:
+                return
+
+    threading.Thread(target=accept, daemon=True).start()
+    t0 = time.perf_counter()
+    try:
+        with pytest.raises(OfsmcError, match="did not answer within 2 s|cannot reach"):
+            run_rows(make_rows(["two_link_planar"], ["smc"], duration=0.05), executor="dask",
+                     scheduler=f"tcp://127.0.0.1:{port}", connect_timeout=2.0)
+    finally:
+        server.close()
+    assert time.perf_counter() - t0 < 10
+
+
+@pytest.mark.parametrize("argv,pattern", [
+    (["--plants", "mujoco,mujoco"], "--plants 'mujoco,mujoco': mujoco given twice"),
+    (["--plants", ","], "--plants ',': expected comma-separated names, none empty"),
+    (["--robots", ""], "--robots '': expected comma-separated names"),
+    (["--controllers", "smc,smc"], "smc given twice"),
+    (["--noise", "0,0"], "--noise '0,0': 0 given twice"),
+])
+def test_bench_lists_are_not_empty_nor_repeated(argv, pattern, capsys):
+    code, _, err = cli(["bench", "--cache", "none", "--duration", "0.05", *argv], capsys)
+    assert code == 2
+    assert_one_line_error(err, re.escape(pattern))
+

@@ -3,10 +3,14 @@
 from __future__ import annotations
 
 import json
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import BUILTIN, TWO_LINK, assert_one_line_error, cli, get_robot, urdf_file
 
 from ofsmc.cli import main
 from ofsmc.sim import load_result
@@ -110,3 +114,101 @@ def test_progress_bar_on_a_terminal() -> None:
     os.waitpid(pid, 0)
     text = out.decode(errors="replace")
     assert "run: 100%" in text and "1.0/1.0" in text
+
+
+@pytest.mark.parametrize(("argv", "pattern"), [
+    (["--set", "controller.observer.epsilon=abc"], r"epsilon='abc': expected a number"),
+    (["--set", "sim.duration=abc"], r"duration='abc': expected a number"),
+    (["--set", "controller.gains=1"], r"gains is a group of fields \(lam, k_feedback"),
+    (["--set", "sim.noise=paper"], r"noise is a group of fields.*--noise paper"),
+    (["--set", "payload=-5"], r"payload=-5.0 must be a mass ≥ 0"),
+    (["--set", "auto=maybe"], r"auto='maybe': expected true or false"),
+    (["--set", "sim.seed=1.5"], r"seed='1.5': expected a whole number"),
+    (["--set", "nosuch=1"], r"no field 'nosuch' in Scenario"),
+    (["--seed", "-1"], r"seed=-1 must be a whole number ≥ 0"),
+    (["--duration", "1e9"], r"would take about .* GB of memory, above max_log_bytes"),
+    (["--controller", "aofbsmc", "--velocity", "levant"], r"aofbsmc estimates its own velocity"),
+    (["--noise", "loud"], r"expected 'paper', 'none' or SIGMA_Q,SIGMA_TAU"),
+    (["--robot", "no_such_robot"], r"unknown robot"),
+    (["--lock", "nosuch"], r"cannot lock 'nosuch'"),
+    (["--lock", "joint1=abc"], r"position 'abc' is not a number"),
+])
+def test_run_refuses_bad_options_in_one_line(argv, pattern, tmp_path: Path, capsys):
+    code, _, err = cli(["run", *argv, "--out", str(tmp_path / "x.npz")], capsys)
+    assert code == 2
+    assert_one_line_error(err, pattern)
+    assert not (tmp_path / "x.npz").exists()
+
+
+def test_typed_overrides_take_good_values(tmp_path: Path, capsys):
+    code, _, _ = cli(["run", "--set", "sim.duration=0.05", "--set", "controller.gains.lam=4",
+                        "--set", "auto=false", "--set", "controller.tau_max=inf",
+                        "--set", "theta_true=10,8", "--json", "--out", str(tmp_path / "x.npz")],
+                       capsys)
+    assert code == 0
+    meta = load_result(tmp_path / "x.npz").meta
+    assert meta["scenario"]["controller"]["gains"]["lam"] == 4
+    assert meta["theta_true"] == [10.0, 8.0]
+
+
+@pytest.mark.parametrize("robot", [*BUILTIN, "panda", "ur5", "kinova"])
+@pytest.mark.parametrize("params", ["full", "masses", "payload", "base"])
+def test_run_with_every_parameterization(robot, params, tmp_path: Path, capsys):
+    code, out, err = cli(["run", "--robot", robot, "--params", params, "--duration", "0.05",
+                          "--json", "--out", str(tmp_path / "x.npz")], capsys)
+    assert code == 0, err
+    payload = json.loads(out)
+    assert payload["status"] == "ok" and len(payload["rms_error"]) == get_robot(robot).nv
+
+
+def test_cli_lock_friction_armature(tmp_path: Path, capsys):
+    code, _, err = cli(["run", "--robot", "three_link_planar_vertical", "--lock", "joint3=0.3",
+                          "--friction", "--armature", "--duration", "0.05", "--json",
+                          "--out", str(tmp_path / "x.npz")], capsys)
+    assert code == 0, err
+    res = load_result(tmp_path / "x.npz")
+    assert res.nv == 2 and res.meta["locked"] == {"joint3": 0.3}
+    scn = res.meta["scenario"]
+    assert scn["friction"] and scn["armature"] and scn["lock"] == ["joint3=0.3"]
+
+
+def test_bench_shows_a_path_robot_by_its_file_name(tmp_path: Path, capsys):
+    path = urdf_file(tmp_path, TWO_LINK, "my_arm.urdf")
+    code, out, err = cli(["bench", "--robots", str(path), "--controllers", "smc", "--noise", "0",
+                          "--duration", "0.05", "--cache", "none", "--lock", "none"], capsys)
+    assert code == 0, err
+    row = next(ln for ln in out.splitlines() if "smc" in ln)
+    assert row.startswith("my_arm.urdf") and str(tmp_path) not in out
+
+
+def test_an_observer_that_cannot_be_discretized_is_one_line(tmp_path: Path, capsys):
+    code, _, err = cli(["run", "--set", "controller.observer.epsilon=1e-300", "--duration",
+                        "0.01", "--out", str(tmp_path / "r.npz")], capsys)
+    assert code == 2
+    assert_one_line_error(err, "the observer cannot be discretized at dt=0.001 s")
+
+
+def test_a_closed_pipe_ends_quietly():
+    """``ofsmc run --list | head -0``: the reader has gone; no BrokenPipeError traceback."""
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
+    proc = subprocess.Popen([sys.executable, "-m", "ofsmc", "run", "--list"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env)
+    proc.stdout.close()
+    err = proc.stderr.read().decode()
+    proc.wait(timeout=120)
+    assert proc.returncode in (0, 141) and "Traceback" not in err, err
+
+
+def test_default_output_goes_under_out_whatever_the_robot_path(tmp_path: Path, monkeypatch,
+                                                               capsys):
+    urdf = urdf_file(tmp_path / "models", TWO_LINK, "arm.urdf") if (tmp_path / "models").mkdir() \
+        is None else None
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    code, _, err = cli(["run", "--robot", str(urdf.resolve()), "--controller", "smc",
+                          "--duration", "0.05"], capsys)
+    assert code == 0, err
+    assert (work / "out" / "arm-smc.npz").is_file()
+    assert list((tmp_path / "models").iterdir()) == [urdf]
+

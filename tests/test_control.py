@@ -6,6 +6,7 @@ import warnings
 
 import numpy as np
 import pytest
+from conftest import get_robot
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -30,7 +31,6 @@ from ofsmc.observers import (
 )
 from ofsmc.reference import FilteredSquareWave, Sinusoid
 from ofsmc.sim import SimConfig, simulate
-from tests.conftest import get_robot
 
 BOX = SmoothProjection(np.array([-10.0, 0.0]), np.array([10.0, 1.0]), 0.5)
 

@@ -9,18 +9,17 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import get_robot
+from conftest import URDF_DIR, get_robot
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from lxml import etree
-from test_overrides import CASES as OVERRIDE_CASES
+from test_scenarios_overrides import CASES as OVERRIDE_CASES
 
 import ofsmc
 from ofsmc.control import ControllerSpec, make_controller
 from ofsmc.errors import OfsmcError
 from ofsmc.reference import FilteredSquareWave
 
-URDF_DIR = Path(__file__).resolve().parents[1] / "models" / "urdf"
 SOURCES = {name: (URDF_DIR / f"{name}.urdf").read_bytes()
            for name in ("two_link_planar", "three_link_planar_vertical")}
 BAD_VALUES = ("nan", "inf", "-inf", "-1", "-1e-3", "1e300", "1e7", "", "abc", "0", "0 0",

@@ -7,11 +7,12 @@ import dataclasses
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 import pytest
-from conftest import inverse_dynamics_csv
+from conftest import TWO_LINK, assert_one_line_error, cli, inverse_dynamics_csv, urdf_file
 
 import ofsmc
 from ofsmc.ident import (
@@ -24,7 +25,9 @@ from ofsmc.ident import (
 )
 from ofsmc.reference import SumOfSines
 from ofsmc.scenarios import PAPER_NOISE, default_scenario, run_scenario
+from ofsmc.scenarios import build as _build
 from ofsmc.scenarios.defaults import default_amplitude_offset
+from ofsmc.sim import load_result
 
 
 @pytest.mark.parametrize("name", ["two_link_planar", "three_link_planar_vertical", "ur5",
@@ -140,7 +143,6 @@ def test_the_cli_identifies_and_starts_a_controller_there(noisy_runs, tmp_path) 
          str(tmp_path / "p.json"), "--duration", "0.5", "--json",
          "--out", str(tmp_path / "r.npz")], capture_output=True, text=True, timeout=300)
     assert run.returncode == 0, run.stderr
-    from ofsmc.sim import load_result
 
     res = load_result(tmp_path / "r.npz")
     theta0 = res.signals["theta_hat"][0]
@@ -181,7 +183,6 @@ def test_joint_friction_columns_are_identified(tmp_path) -> None:
 def test_theta_hat_takes_the_identified_friction_and_the_run_options(tmp_path, capsys) -> None:
     """--theta-hat applies after --friction/--lock/--set: θ̂(0) gets the file's identified
     friction (not the URDF's), and a --set theta_hat_factor beside it is refused."""
-    from conftest import assert_one_line_error, cli
 
     robot = ofsmc.load_robot("two_link_planar", params="base", friction=True)
     amp, off = default_amplitude_offset(robot)
@@ -219,3 +220,29 @@ def test_theta_hat_takes_the_identified_friction_and_the_run_options(tmp_path, c
                         str(tmp_path / "x.npz")], capsys)
     assert code == 2
     assert_one_line_error(err, "both set θ̂")
+
+
+def test_the_excitation_follows_an_edited_urdf(tmp_path: Path):
+    from ofsmc.scenarios import default_scenario, override
+
+    path = urdf_file(tmp_path, TWO_LINK)
+    scn = override(override(default_scenario(str(path), "aofbsmc"), "reference.kind",
+                            "excitation"), "sim.duration", 0.01)
+    _, first, _ = _build(scn)
+    path.write_text(TWO_LINK.replace('velocity="20"', 'velocity="2"'))
+    _, edited, _ = _build(scn)
+    t = np.linspace(0.0, 10.0, 2001)
+    v = edited.reference.sample(t)[1]
+    assert np.abs(v).max() <= 2.0 * (1 + 1e-6) < np.abs(first.reference.sample(t)[1]).max()
+
+
+@pytest.mark.parametrize("name", ["panda", "ur5"])
+def test_the_exciting_reference_keeps_half_the_velocity_limit(name):
+    from ofsmc.scenarios import default_scenario, override
+
+    scn = override(override(default_scenario(name, "aofbsmc"), "reference.kind", "exciting"),
+                   "sim.duration", 0.01)
+    plant, ctl, _ = _build(scn)
+    v = ctl.reference.sample(np.linspace(0.0, 60.0, 60001))[1]
+    assert np.all(np.abs(v).max(axis=0) <= 0.5 * plant.velocity_limit)
+

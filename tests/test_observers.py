@@ -5,9 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import scipy.linalg
+from conftest import get_robot
 
 from ofsmc.control import ControllerSpec, make_controller
-from ofsmc.errors import ConfigError
+from ofsmc.errors import (
+    ConfigError,
+    MeasurementError,
+    ShapeError,
+)
 from ofsmc.observers import (
     BackwardDifference,
     LevantConfig,
@@ -19,7 +24,6 @@ from ofsmc.observers import (
 )
 from ofsmc.reference import Sinusoid
 from ofsmc.sim import SimConfig, simulate
-from tests.conftest import get_robot
 
 
 def test_discrete_observer_equals_matrix_exponential(rng) -> None:
@@ -114,3 +118,18 @@ def test_observer_config_errors(kwargs, match) -> None:
 def test_levant_config_errors() -> None:
     with pytest.raises(ConfigError, match="L=-1 must be > 0"):
         LevantConfig(L=-1.0)
+
+
+@pytest.mark.parametrize("cls", [BackwardDifference, LevantDifferentiator, LinearObserver])
+def test_observer_update_before_reset_and_bad_samples(cls):
+    obs = cls(2, 1e-3)
+    with pytest.raises(ConfigError, match=r"call reset\(q0\) before the first update"):
+        obs.update(np.zeros(2))
+    obs.reset(np.zeros(2))
+    with pytest.raises(ShapeError, match=r"q_meas: expected shape \(2,\)"):
+        obs.update(np.zeros(5))
+    with pytest.raises(MeasurementError, match="q_meas: expected finite values"):
+        obs.update(np.array([np.nan, 0.0]))
+    q_hat, v_hat = obs.update([0.1, 0.2])
+    assert np.all(np.isfinite(q_hat)) and np.all(np.isfinite(v_hat))
+

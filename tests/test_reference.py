@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import get_robot
 from scipy.integrate import solve_ivp
 
 from ofsmc.errors import ConfigError
 from ofsmc.reference import FilteredSquareWave, MinimumJerk, SampledTrajectory, Sinusoid
-from tests.conftest import get_robot
 
 
 def numeric_derivative(ref, t, h=1e-5):

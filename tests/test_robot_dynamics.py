@@ -4,8 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from tests.conftest import BUILTIN, EXAMPLE_ARMS, PARAMS, get_robot, random_state
+from conftest import BUILTIN, EXAMPLE_ARMS, PARAMS, get_robot, random_state
 
 ROBOTS = BUILTIN + EXAMPLE_ARMS
 N_STATES = 50

@@ -6,11 +6,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import get_robot
 
 import ofsmc
 from ofsmc.errors import ConfigError, RobotLoadError, RobotModelError, ShapeError
 from ofsmc.robot.chain import ChainLink, serial_chain_urdf
-from tests.conftest import get_robot
 
 LINK = """<link name="{name}"><inertial><origin xyz="0 0 0"/><mass value="{mass}"/>
 <inertia ixx="{ixx}" ixy="0" ixz="0" iyy="{iyy}" iyz="0" izz="{izz}"/></inertial></link>"""

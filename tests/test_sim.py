@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import get_robot, two_link_controller
 
 from ofsmc.control import ControllerSpec, make_controller
 from ofsmc.errors import ConfigError, ResultFileError
@@ -14,7 +15,6 @@ from ofsmc.reference import FilteredSquareWave
 from ofsmc.scenarios import PAPER_SCENARIOS, run_scenario
 from ofsmc.sim import NoiseConfig, Result, Sensor, SimConfig, load_result, simulate
 from ofsmc.sim.loop import Plant
-from tests.conftest import get_robot
 
 
 def short(name: str, duration: float = 2.0, **sim):
@@ -161,3 +161,12 @@ def test_sim_config_errors(kwargs, match) -> None:
 def test_noise_config_errors(kwargs, match) -> None:
     with pytest.raises(ConfigError, match=match):
         NoiseConfig(**kwargs)
+
+
+def test_simulate_many_says_what_a_run_must_be():
+    from ofsmc.sim import simulate_many
+
+    robot = get_robot("two_link_planar", "masses")
+    with pytest.raises(ConfigError, match=r"run 0 is tuple of 2; expected a tuple \(plant_robot"):
+        simulate_many([(robot, two_link_controller("asmc"))])
+

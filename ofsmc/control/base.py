@@ -212,6 +212,9 @@ class Controller(ABC):
             self._taus = [o[:nv] for o in self._outs]
             self._cur = 0
             self._none = np.zeros(0)
+            from ofsmc.control.sample import step_kernel
+
+            self._kernel = step_kernel
             self.__dict__["_rt"] = rt
 
     def update(self, t: float, period: float, q_measured: ArrayLike,
@@ -231,37 +234,28 @@ class Controller(ABC):
         if rt is None:
             self._check_period(period)
             return self.step(t, q_measured, v_measured)
-        q = q_measured
-        if not (type(q) is np.ndarray and q.dtype == np.float64 and q.shape == (rt.n,)
-                and q.flags.c_contiguous):
-            q = as_vector("q_measured", q, rt.n, error=MeasurementError)
-        v = self._none
-        if v_measured is not None:
-            v = v_measured
-            if not (type(v) is np.ndarray and v.dtype == np.float64 and v.shape == (rt.n,)
-                    and v.flags.c_contiguous):
-                v = as_vector("v_measured", v, rt.n, error=MeasurementError)
+        q = _as_sample_fast(q_measured, rt.n)
+        v = self._none if v_measured is None else _as_sample_fast(v_measured, rt.n, "v")
+        if type(t) is not float:
+            t = _float_or_nan(t)
+        if type(period) is not float:
+            period = _float_or_nan(period)
         nxt = 1 - self._cur
         out = self._outs[nxt]
-        code = self._run_compiled(rt, t, period, q, v, out)
+        if rt.ref_code == 0:
+            self._reference_into(rt, t, out)
+        code = self._kernel(t, period, q, v, self.limits, rt.F, rt.I, rt.X, rt.XI, rt.W, out)
         if code:
             self._refuse(rt, code, t, period, q_measured, v_measured)
         self._cur = nxt
         return self._taus[nxt]
 
-    def _run_compiled(self, rt, t, period, q, v, out) -> int:
-        from ofsmc.control.sample import step_kernel
-
-        if type(t) is not float:
-            t = _float_or_nan(t)
-        if type(period) is not float:
-            period = _float_or_nan(period)
-        if rt.ref_code == 0:  # a reference without a compiled form: from Python
-            n = rt.n
-            for slot, x in zip(("q_d", "qd_d", "qdd_d"), self.reference(t) if math.isfinite(t)
-                               else (np.zeros(n),) * 3, strict=True):
-                rt.signal(out, slot)[:] = x
-        return step_kernel(t, period, q, v, self.limits, rt.F, rt.I, rt.X, rt.XI, rt.W, out)
+    def _reference_into(self, rt, t: float, out: np.ndarray) -> None:
+        """A reference without a compiled form, from Python, into the sample's buffer."""
+        n = rt.n
+        values = self.reference(t) if math.isfinite(t) else (np.zeros(n),) * 3
+        for slot, x in zip(("q_d", "qd_d", "qdd_d"), values, strict=True):
+            rt.signal(out, slot)[:] = x
 
     def _refuse(self, rt, code: int, t, period, q_measured, v_measured):
         """Raise what the compiled sample refused, with the messages of the Python checks."""
@@ -296,19 +290,15 @@ class Controller(ABC):
         """
         rt = self.__dict__.get("_rt")
         if rt is not None:  # the compiled sample, into a new buffer (the signals stay)
-            q = q_measured
             n = rt.n
-            if not (type(q) is np.ndarray and q.dtype == np.float64 and q.shape == (n,)
-                    and q.flags.c_contiguous):
-                q = as_vector("q_measured", q, n, error=MeasurementError)
-            v = self._none
-            if v_measured is not None:
-                v = v_measured
-                if not (type(v) is np.ndarray and v.dtype == np.float64 and v.shape == (n,)
-                        and v.flags.c_contiguous):
-                    v = as_vector("v_measured", v, n, error=MeasurementError)
+            q = _as_sample_fast(q_measured, n)
+            v = self._none if v_measured is None else _as_sample_fast(v_measured, n, "v")
+            tf = t if type(t) is float else _float_or_nan(t)
             out = np.empty(rt.out_size)
-            code = self._run_compiled(rt, t, math.nan, q, v, out)
+            if rt.ref_code == 0:
+                self._reference_into(rt, tf, out)
+            code = self._kernel(tf, math.nan, q, v, self.limits, rt.F, rt.I, rt.X, rt.XI, rt.W,
+                                out)
             if code:
                 self._refuse(rt, code, t, math.nan, q_measured, v_measured)
             self._cur = 1 - self._cur
@@ -421,6 +411,18 @@ class Controller(ABC):
                  qd: FloatArray, qd_d: FloatArray, qdd_d: FloatArray) -> FloatArray:
         """The control law before saturation. ``q`` and ``v`` are the position and velocity the
         law uses (estimates for output feedback); ``q_meas`` is the measurement."""
+
+
+_F64 = np.dtype(np.float64)
+
+
+def _as_sample_fast(x, n: int, name: str = "q"):
+    """``x`` itself when it is what the compiled sample takes (a C-contiguous float64 vector of
+    ``n``: a few attribute reads), else converted or refused as :func:`as_vector` does (another
+    type would make the compiled call compile a new specialization)."""
+    if type(x) is np.ndarray and x.dtype is _F64 and x.shape == (n,) and x.flags.c_contiguous:
+        return x
+    return as_vector(f"{name}_measured", x, n, error=MeasurementError)
 
 
 def _float_or_nan(x) -> float:

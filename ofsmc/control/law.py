@@ -160,7 +160,7 @@ def model_arrays(robot) -> dict:
             "terms": np.zeros(0, dtype=np.int64), "arm_known": tree.armature}
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def control_law(lc, w, qm, qu, vh, qd, qd_d, qdd_d, theta, S, tau_cmd):
     """One sample of the law ``lc`` (:class:`LawConstants`) on the joint transforms in
     ``w.R, w.Pm`` (at the measured ``qm``): the torque before saturation into ``tau_cmd``;
@@ -195,7 +195,7 @@ def _two_passes(ws):
     return ws[0], ws[1], ws[2], ws[4], ws[5]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _sliding(lc, w, kin, qu, vh, qd, qd_d, qdd_d, theta, S, tau_cmd):
     n = qu.size
     pr, gn = lc.param, lc.gains

@@ -150,21 +150,26 @@ class State(NamedTuple):
 
 
 class Work(NamedTuple):
-    """The law's workspace and the velocity source's (its update's and (26)'s)."""
+    """The law's workspace and the velocity source's update's (``W``: the whole buffer, for
+    the slots only a branch reads)."""
 
     law: LawWork
     x_out: np.ndarray
     e1: np.ndarray
-    aR: np.ndarray
-    aP: np.ndarray
-    aba: tuple
+    W: np.ndarray
 
 
 class Constants(NamedTuple):
+    """The law's and the velocity source's constants, the compiled reference, and the
+    constant buffers themselves (for the slots only a branch reads: each view made costs a
+    reference count, so the sample makes only those it uses)."""
+
     law: LawConstants
     vel: VelocityConstants
     ref_code: int
     ref: np.ndarray
+    F: np.ndarray
+    I: np.ndarray
 
 
 # ---------------------------------------------------------------------- compiled
@@ -194,16 +199,11 @@ def unpack(F, I, X, XI, W, out):
                         _v(I, I, SLOT.I_blocks).reshape((-1, 2)), _v(F, I, SLOT.F_gamma_b))
     law = LawConstants(si[IS.law], tree, gains, param, adapt, _v(F, I, SLOT.F_tau_max),
                        si[IS.limit] != 0, si[IS.output_feedback] != 0, sf[FS.dt])
-    model = (_v(I, I, SLOT.I_o_parent), _v(I, I, SLOT.I_o_kind),
-             _v(F, I, SLOT.F_o_axis).reshape((n, 3)),
-             _v(F, I, SLOT.F_o_rot).reshape((n, 3, 3)), _v(F, I, SLOT.F_o_pos).reshape((n, 3)),
-             _v(F, I, SLOT.F_o_g))
     vel = VelocityConstants(si[IS.vel], _v(F, I, SLOT.F_Ad).reshape((2 * n, 2 * n)),
                             _v(F, I, SLOT.F_Bd).reshape((2 * n, n)),
                             _v(F, I, SLOT.F_Fd).reshape((2 * n, n)), _v(F, I, SLOT.F_k0),
-                            _v(F, I, SLOT.F_k1), sf[FS.h], si[IS.substeps], model,
-                            _v(F, I, SLOT.F_o_pi), _v(F, I, SLOT.F_o_arm))
-    consts = Constants(law, vel, si[IS.ref], _v(F, I, SLOT.F_ref))
+                            _v(F, I, SLOT.F_k1), sf[FS.h], si[IS.substeps])
+    consts = Constants(law, vel, si[IS.ref], _v(F, I, SLOT.F_ref), F, I)
     Xs = _v(W, I, SLOT.W_Xs)
     vs = VelocityState(_v(Xs, I, SLOT.X_x), _v(Xs, I, SLOT.X_held), _v(Xs, I, SLOT.X_prev),
                        _v(Xs, I, SLOT.X_z0), _v(Xs, I, SLOT.X_z1), _v(Xs, I, SLOT.X_vd0))
@@ -216,15 +216,7 @@ def unpack(F, I, X, XI, W, out):
                  _v(W, I, SLOT.W_vr), _v(W, I, SLOT.W_ar), _v(W, I, SLOT.W_pi_hat),
                  _v(W, I, SLOT.W_gfull), _v(W, I, SLOT.W_model_tau), _v(W, I, SLOT.W_grad),
                  _v(W, I, SLOT.W_new_theta), passes)
-    aba = (_v(W, I, SLOT.W_aV).reshape((n, 6)), _v(W, I, SLOT.W_aC).reshape((n, 6)),
-           _v(W, I, SLOT.W_aPa).reshape((n, 6)), _v(W, I, SLOT.W_aU).reshape((n, 6)),
-           _v(W, I, SLOT.W_aIA).reshape((n, 6, 6)), _v(W, I, SLOT.W_aX).reshape((n, 6, 6)),
-           _v(W, I, SLOT.W_aD), _v(W, I, SLOT.W_au), _v(W, I, SLOT.W_aIa).reshape((6, 6)),
-           _v(W, I, SLOT.W_atmp).reshape((6, 6)), _v(W, I, SLOT.W_apa),
-           _v(W, I, SLOT.W_aAcc).reshape((n, 6)))
-    work = Work(lw, _v(W, I, SLOT.W_x_out), _v(W, I, SLOT.W_e1),
-                _v(W, I, SLOT.W_aR).reshape((n, 3, 3)), _v(W, I, SLOT.W_aP).reshape((n, 3)),
-                aba)
+    work = Work(lw, _v(W, I, SLOT.W_x_out), _v(W, I, SLOT.W_e1), W)
     o = Out(_v(out, I, SLOT.out_tau), _v(out, I, SLOT.out_tau_cmd), _v(out, I, SLOT.out_S),
             _v(out, I, SLOT.out_q_d), _v(out, I, SLOT.out_qd_d), _v(out, I, SLOT.out_qdd_d),
             _v(out, I, SLOT.out_q_hat), _v(out, I, SLOT.out_v_hat),
@@ -232,7 +224,7 @@ def unpack(F, I, X, XI, W, out):
     return consts, state, work, o
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def control_sample(t, period, qm, vm, lim, ref_given, c, s, w, o):
     """One sample (the module's docstring); ``lim = (max |q|, max |q̇|, max |period/dt − 1|)``,
     ``period`` NaN when not checked, ``ref_given`` when the caller wrote the reference into
@@ -292,7 +284,7 @@ def control_sample(t, period, qm, vm, lim, ref_given, c, s, w, o):
         for i in range(n):
             o.tau[i] = o.tau_cmd[i]
     if c.vel.code == MODEL_BASED:  # (26): its model's acceleration under τ, held a sample
-        _model_acceleration(c.vel, w, o, s.vel.held[n:])
+        _model_acceleration(c.F, c.I, w.W, o, s.vel.held[n:])
         flags[FLAG.f_ready] = 1
     for j in range(2, Xs.size):
         if not math.isfinite(Xs[j]):
@@ -306,13 +298,25 @@ def control_sample(t, period, qm, vm, lim, ref_given, c, s, w, o):
     return 0
 
 
-@njit(cache=True)
-def _model_acceleration(vc, w, o, f):
-    """``f = M̂⁻¹(q̂)(τ − Ĉ(q̂, q̂̇)q̂̇ − ĝ(q̂)) − q̈_d`` on the observer's own model (26)."""
-    parent, kind, axis, rot, pos, g = vc.model
-    T.joint_transforms(parent, kind, axis, rot, pos, o.q_hat, w.aR, w.aP)
-    T.aba_ws((parent, kind, axis, w.aR, w.aP), vc.pi, g, vc.armature, o.v_hat, o.tau, f, w.aba)
-    for i in range(f.size):
+@njit(cache=False)  # internal: compiled with its caller (see ofsmc._numba_cache)
+def _model_acceleration(F, I, W, o, f):
+    """``f = M̂⁻¹(q̂)(τ − Ĉ(q̂, q̂̇)q̂̇ − ĝ(q̂)) − q̈_d`` on the observer's own model (26) (its
+    slots ``o_*`` of F and I, its workspace ``a*`` of W)."""
+    n = f.size
+    parent, kind = _v(I, I, SLOT.I_o_parent), _v(I, I, SLOT.I_o_kind)
+    axis = _v(F, I, SLOT.F_o_axis).reshape((n, 3))
+    R, P = _v(W, I, SLOT.W_aR).reshape((n, 3, 3)), _v(W, I, SLOT.W_aP).reshape((n, 3))
+    T.joint_transforms(parent, kind, axis, _v(F, I, SLOT.F_o_rot).reshape((n, 3, 3)),
+                       _v(F, I, SLOT.F_o_pos).reshape((n, 3)), o.q_hat, R, P)
+    ws = (_v(W, I, SLOT.W_aV).reshape((n, 6)), _v(W, I, SLOT.W_aC).reshape((n, 6)),
+          _v(W, I, SLOT.W_aPa).reshape((n, 6)), _v(W, I, SLOT.W_aU).reshape((n, 6)),
+          _v(W, I, SLOT.W_aIA).reshape((n, 6, 6)), _v(W, I, SLOT.W_aX).reshape((n, 6, 6)),
+          _v(W, I, SLOT.W_aD), _v(W, I, SLOT.W_au), _v(W, I, SLOT.W_aIa).reshape((6, 6)),
+          _v(W, I, SLOT.W_atmp).reshape((6, 6)), _v(W, I, SLOT.W_apa),
+          _v(W, I, SLOT.W_aAcc).reshape((n, 6)))
+    T.aba_ws((parent, kind, axis, R, P), _v(F, I, SLOT.F_o_pi), _v(F, I, SLOT.F_o_g),
+             _v(F, I, SLOT.F_o_arm), o.v_hat, o.tau, f, ws)
+    for i in range(n):
         f[i] -= o.qdd_d[i]
 
 

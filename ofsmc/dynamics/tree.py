@@ -262,7 +262,7 @@ def joint_transforms(parent, kind, axis, rot, pos, q, R, P):
                                               + rot[i, r, 2] * az)
 
 
-@njit(cache=True)
+@njit(cache=False)  # internal: compiled with its caller (see _numba_cache)
 def _forward(parent, kind, axis, R, P, w, a, g, V, A):
     """Body velocities ``V[i] = (ω, v)`` and accelerations for joint rates w, accelerations a,
     base acceleration (0, −g) (so that gravity enters as an acceleration)."""
@@ -330,7 +330,7 @@ def _inertia_times(pi, b, x0, x1, x2, y0, y1, y2):
     return n0, n1, n2, m * y0 - d0, m * y1 - d1, m * y2 - d2
 
 
-@njit(cache=True)
+@njit(cache=False)  # internal: compiled with its caller (see _numba_cache)
 def _backward(parent, kind, axis, R, P, pi, V, A, F, out):
     """Body forces and joint torques of the forward pass's V, A."""
     n = parent.size
@@ -391,7 +391,7 @@ def slotine_li_kin(parent, kind, axis, R, P, pi, g, v, vr, ar, out):
                    np.empty(n)))
 
 
-@njit(cache=True)
+@njit(cache=False)  # internal: compiled with its caller (see _numba_cache)
 def slotine_li_ws(kin, pi, g, v, vr, ar, out, ws):
     """:func:`slotine_li_kin` on ``kin = (parent, kind, axis, R, P)`` in the caller's
     workspace ``ws = (V, A, F, w, t1)`` (no allocation: the loop's form)."""
@@ -444,7 +444,7 @@ def regressor_transpose_kin(parent, kind, axis, R, P, g, v, vr, ar, s, out):
                                 np.zeros(3)))
 
 
-@njit(cache=True)
+@njit(cache=False)  # internal: compiled with its caller (see _numba_cache)
 def _grad_pass(out, c, X, V, A):
     """``out += c · ∂/∂π ξᵀ f(π)`` for one pass's body motions (V, A) and rates' velocities X."""
     for i in range(X.shape[0]):
@@ -459,7 +459,7 @@ def _grad_pass(out, c, X, V, A):
                   V[i, 2], V[i, 3], V[i, 4], V[i, 5])
 
 
-@njit(cache=True)
+@njit(cache=False)  # internal: compiled with its caller (see _numba_cache)
 def slotine_li_and_gradient_ws(kin, pi, g, v, vr, ar, s, tau, grad, ws):
     """The Slotine–Li torque (with parameters π) and ``Y_fullᵀ s`` from the same two polarized
     forward passes (the adaptive laws need both at every sample), on ``kin = (parent, kind,
@@ -541,7 +541,7 @@ def forward_dynamics_kin(parent, kind, axis, R, P, pi, g, armature, v, tau, out)
 
 
 
-@njit(cache=True)
+@njit(cache=False)  # internal: compiled with its caller (see _numba_cache)
 def _spatial_inertia(pi, b, out):
     """6×6 inertia of body b in its frame, motion order (ω, v)."""
     o = 10 * b
@@ -590,7 +590,7 @@ def _to_child(R, P, i, w0, w1, w2, v0, v1, v2):
             R[i, 0, 2] * t0 + R[i, 1, 2] * t1 + R[i, 2, 2] * t2)
 
 
-@njit(cache=True)
+@njit(cache=False)  # internal: compiled with its caller (see _numba_cache)
 def aba_ws(kin, pi, g, armature, v, tau, out, ws):
     """:func:`aba_kin` on ``kin = (parent, kind, axis, R, P)`` in the caller's workspace
     ``ws`` (:func:`aba_workspace`; no allocation: the loop's form).

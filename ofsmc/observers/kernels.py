@@ -25,9 +25,9 @@ STARTED, F_READY = 0, 1
 
 class VelocityConstants(NamedTuple):
     """A velocity source's constants: ``code``; the exact discretization ``Ad, Bd, Fd`` of
-    (9)/(26); Levant's gains ``k0, k1``, substep ``h`` and ``substeps``; for (26) its own
-    model: the tree ``model = (parent, kind, axis, rot, pos, g)``, its parameters ``pi`` and
-    ``armature``. What a code does not read is a zero-size or zero placeholder."""
+    (9)/(26); Levant's gains ``k0, k1``, substep ``h`` and ``substeps``. What a code does not
+    read is a zero placeholder. ((26)'s own model, used after the law, is read from the
+    sample's buffers only when the code is :data:`MODEL_BASED`.)"""
 
     code: int
     Ad: np.ndarray
@@ -37,9 +37,6 @@ class VelocityConstants(NamedTuple):
     k1: np.ndarray
     h: float
     substeps: int
-    model: tuple
-    pi: np.ndarray
-    armature: np.ndarray
 
 
 class VelocityState(NamedTuple):
@@ -106,7 +103,7 @@ def levant_update(z0, z1, held, k0, k1, h, substeps):
             z0[i] = nz0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def velocity_source(vc, vs, flags, qm, vm, dt, qd, qd_d, x_out, e1, qh, vh):
     """One sample of the velocity source ``vc`` (:class:`VelocityConstants`: its code and
     arrays) in place on its state ``vs`` (:class:`VelocityState`), into ``qh, vh``.

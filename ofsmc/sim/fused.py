@@ -262,7 +262,7 @@ def _chunk_many(args, limit, n, codes, k_done):
         k_done[i] = k
 
 
-@njit(cache=True)
+@njit(cache=False)  # internal: compiled with its caller (see _numba_cache)
 def _accel(pl, q, v, tau, out, R, P, net, ws):
     """The plant's acceleration under the held torque minus its joint friction."""
     for i in range(q.size):

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import get_robot
 
 from ofsmc.cli import main
 from ofsmc.errors import ResultFileError, RobotLoadError
@@ -143,3 +144,33 @@ def test_several_runs_are_placed_by_their_size_and_labelled(results, tmp_path: P
     one = RecordingViewer()
     replay._build_scene(replay._visualizer(one), runs[:1], ghost=False, spacing=None)
     assert "label" not in find_node(one.tree, ["ofsmc", "run0"])
+
+
+@pytest.mark.parametrize("name", ["two_link_planar", "panda"])
+def test_camera_sees_the_whole_swept_volume(name):
+    from ofsmc.viz.replay import CAMERA_FOV, camera_pose, swept_points
+
+    robot = get_robot(name, "masses")
+    rng = np.random.default_rng(0)
+    q = np.array([robot.random_configuration(rng) for _ in range(30)])
+    pts = swept_points(robot, q)
+    target, position = camera_pose(pts)
+    forward = (target - position) / np.linalg.norm(target - position)
+    rel = pts - position
+    depth = rel @ forward
+    assert np.all(depth > 0), "a point is behind the camera"
+    off_axis = np.degrees(np.arccos(np.clip(depth / np.linalg.norm(rel, axis=1), -1, 1)))
+    assert off_axis.max() < CAMERA_FOV / 2  # inside the vertical field of view's cone
+    # and the motion fills a good part of it (not a small corner)
+    assert off_axis.max() > 0.5 * CAMERA_FOV / 2
+
+
+def test_ground_grid_sits_under_the_base():
+    from ofsmc.viz.replay import ground_grid
+
+    grid = ground_grid(np.array([-0.2, -0.6, 0.0]), np.array([0.9, 0.6, 1.2]))
+    pts = np.asarray(grid.geometry.position, dtype=float).T  # (3, n) → (n, 3)
+    assert np.allclose(pts[:, 2], 0.0)
+    assert pts[:, 0].min() < -0.2 and pts[:, 0].max() > 0.9
+    assert pts[:, 1].min() < -0.6 and pts[:, 1].max() > 0.6
+

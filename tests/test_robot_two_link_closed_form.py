@@ -4,8 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from tests.conftest import get_robot
+from conftest import get_robot
 
 
 @pytest.fixture(scope="module")

@@ -248,3 +248,18 @@ def test_the_layout_names_every_slot_and_sizes_the_buffers() -> None:
     assert c.law.tree.rot.shape == (n, 3, 3) and c.vel.Ad.shape == (2 * n, 2 * n)
     assert st.theta.shape == (p,) and o.theta.shape == (p,) and w.law.R.shape == (n, 3, 3)
     assert c.law.adapt.gamma.shape == (p,) and c.law.param.pi0.shape == (10 * n,)
+
+
+def test_a_signals_mapping_kept_over_a_run_reads_each_step() -> None:
+    """A loop that takes ``controller.signals`` once and reads it after every step (the
+    simulator's stepwise loop does) reads each step's values, not the first one's."""
+    robot = get_robot("two_link_planar", "masses")
+    ctl = make_controller(ControllerSpec(name="asmc"), robot, Sinusoid(2), 1e-3)
+    ctl.reset(np.zeros(2))
+    sig = ctl.signals
+    seen = []
+    for k in range(3):
+        tau = ctl.step(k * 1e-3, np.full(2, 0.01 * k), np.zeros(2))
+        np.testing.assert_array_equal(sig["tau"], tau)
+        seen.append(sig["q_d"].copy())
+    assert not np.array_equal(seen[0], seen[2])

@@ -14,7 +14,7 @@ from conftest import get_robot
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ofsmc.control import adaptation, kernels
+from ofsmc.control import adaptation
 from ofsmc.control.adaptation import NO_BLOCKS, pseudo_inertia_matrix
 from ofsmc.errors import ConfigError
 from ofsmc.reference import SumOfSines
@@ -134,7 +134,7 @@ def test_v_is_non_increasing_for_the_state_feedback_log_det_law() -> None:
 def test_the_compiled_step_runs_the_same_law() -> None:
     """One law, three callers: the compiled step, the kernels from Python, Pinocchio's regressor
     with the NumPy-side adaptation — the same θ̂ (the first two bit for bit)."""
-    from test_sample import _reference, _run, _samples
+    from test_control_sample import _reference, _run, _samples
 
     robot = get_robot("ur5", "full")
     ref = _reference("sinusoid", robot)

@@ -4,105 +4,21 @@ loop (same seed, same scenario: the same run to rounding)."""
 from __future__ import annotations
 
 import dataclasses
-import logging
 from pathlib import Path
 
 import numpy as np
-import pinocchio as pin
 import pytest
 from conftest import BUILTIN, get_robot
-from hypothesis import HealthCheck, given, settings
-from hypothesis import strategies as st
-from test_random_chains import random_chain
 
-import ofsmc
-from ofsmc.dynamics import TreeUnsupported, compile_tree
 from ofsmc.errors import ConfigError
-from ofsmc.robot.chain import serial_chain_urdf
 from ofsmc.scenarios import PAPER_SCENARIOS, build, default_scenario
 from ofsmc.sim import SimConfig, simulate
 from ofsmc.sim.loop import choose_path
 
-ARMS = ("panda", "ur5", "kinova", "z1", "xarm7")
 #: arms whose default AOFBSMC is bounded for 20 s with masses and full (xarm7 with every
 #: inertial parameter adapted diverges near 15 s on both paths: gradient + box keeps no body
 #: physical)
 ARMS_20S = ("panda", "ur5", "kinova", "z1", "so101")
-
-
-def _state(robot, rng):
-    q = robot.random_configuration(rng)
-    return q, *rng.standard_normal((4, robot.nv))
-
-
-def _compare(tree, robot, rng, rtol=1e-10) -> None:
-    q, v, vr, ar, s = _state(robot, rng)
-    qp = robot.configuration(q)
-    data = robot.model.createData()
-    scale = lambda x: max(1.0, float(np.abs(x).max()))  # noqa: E731
-    M = robot.mass_matrix(q)
-    assert np.abs(tree.mass_matrix(q) - M).max() <= rtol * scale(M)
-    tau = rng.standard_normal(robot.nv) * 3
-    a_pin = pin.aba(robot.model, data, qp, v, tau)
-    for a in (tree.forward_dynamics(q, v, tau), tree.forward_dynamics_cholesky(q, v, tau)):
-        assert np.abs(a - a_pin).max() <= rtol * scale(a_pin)
-    Y = robot.full_regressor(q, v, vr, ar)
-    assert np.abs(tree.slotine_li(q, v, vr, ar) - Y @ tree.pi).max() <= rtol * scale(Y @ tree.pi)
-    assert np.abs(tree.regressor_transpose(q, v, vr, ar, s) - Y.T @ s).max() <= \
-        rtol * scale(Y.T @ s)
-    # with other parameters than the model's (an estimate): linear in π
-    pi2 = tree.pi * rng.uniform(0.5, 1.5, tree.pi.size)
-    assert np.abs(tree.slotine_li(q, v, vr, ar, pi2) - Y @ pi2).max() <= rtol * scale(Y @ pi2)
-
-
-@pytest.mark.parametrize("name", [*BUILTIN, *ARMS, "so101", "ur10"])
-def test_compiled_dynamics_match_pinocchio(name, rng) -> None:
-    robot = get_robot(name, "full")
-    tree = robot.compiled_tree()  # checked at first use too
-    for _ in range(5):
-        _compare(tree, robot, rng)
-
-
-@settings(max_examples=60, derandomize=True, deadline=None,
-          suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(seed=st.integers(0, 2**32 - 1))
-def test_compiled_dynamics_on_random_chains(seed, tmp_path_factory) -> None:
-    """Revolute, continuous and prismatic joints about arbitrary axes and placements."""
-    path = tmp_path_factory.mktemp("chain") / "chain.urdf"
-    path.write_text(serial_chain_urdf("chain", random_chain(seed)))
-    robot = ofsmc.load_robot(path)
-    tree = compile_tree(robot)
-    rng = np.random.default_rng(seed)
-    for _ in range(2):
-        _compare(tree, robot, rng, rtol=1e-9)
-
-
-def test_an_unknown_joint_runs_on_the_pinocchio_path(monkeypatch, caplog) -> None:
-    model = pin.Model()
-    jid = model.addJoint(0, pin.JointModelSpherical(), pin.SE3.Identity(), "ball")
-    model.appendBodyToJoint(jid, pin.Inertia.Random(), pin.SE3.Identity())
-
-    class Fake:
-        pass
-
-    fake = Fake()
-    fake.model = model
-    with pytest.raises(TreeUnsupported, match="'ball' .*not a 1-DoF joint"):
-        compile_tree(fake)
-    robot = get_robot("two_link_planar", "masses")
-    scn = PAPER_SCENARIOS["fig4"]
-    plant, ctl, _ = build(scn)
-
-    def unsupported():
-        raise TreeUnsupported("joint 'x' is a JointModelSpherical")
-
-    monkeypatch.setattr(plant, "compiled_tree", unsupported)
-    with caplog.at_level(logging.INFO, logger="ofsmc"):
-        assert choose_path("auto", plant, ctl) == "pinocchio"
-    assert "runs on the Pinocchio path: the compiled dynamics: joint 'x'" in caplog.text
-    with pytest.raises(ConfigError, match="path='compiled' cannot run this"):
-        choose_path("compiled", plant, ctl)
-    assert robot.compiled_tree() is robot.compiled_tree()  # cached
 
 
 def test_what_stays_on_the_pinocchio_path() -> None:
@@ -289,3 +205,35 @@ def test_a_run_at_another_period_than_the_controllers_is_refused() -> None:
     with pytest.raises(ConfigError, match=r"built for dt=0.001 s but the run's SimConfig has "
                                           r"dt=0.002 s"):
         simulate(plant, ctl, SimConfig(duration=0.1, dt=2e-3))
+
+
+@pytest.mark.parametrize(("name", "velocity"), [
+    ("asmc", "true"), ("asmc", "difference"), ("asmc", "levant"), ("smc", "linear"),
+    ("aofbsmc", "linear"), ("aofbsmc", "model"), ("ct", "levant")])
+def test_every_velocity_source_starts_alike_on_both_paths(name, velocity) -> None:
+    """q0 ≠ q_d(0) for every velocity source (the model-based observer (26) included): the
+    fused loop's first torque is bit for bit the controller's own first step (one compiled
+    sample), and over 0.1 s the fused loop follows the Pinocchio path to rounding."""
+    from ofsmc.control import ControllerSpec, make_controller
+    from ofsmc.reference import Sinusoid
+    from ofsmc.sim import SimConfig, simulate
+
+    robot = get_robot("two_link_planar", "masses")
+    spec = (ControllerSpec(name=name, observer_model="model") if velocity == "model"
+            else ControllerSpec(name=name, velocity=velocity))
+    q0 = np.array([0.3, -0.2])
+
+    def controller():
+        return make_controller(spec, robot, Sinusoid(2, amplitude=0.5), 1e-3)
+
+    cfg = SimConfig(duration=0.1, q0=tuple(q0))
+    fused = simulate(robot, controller(), cfg)
+    assert fused.meta["path"] == "compiled"
+    ctl = controller()
+    ctl.reset(q0)
+    first = ctl.step(0.0, q0, np.zeros(2) if ctl.needs_velocity else None)
+    np.testing.assert_array_equal(fused.signals["tau"][0], first)
+    ref = simulate(robot, controller(), dataclasses.replace(cfg, path="pinocchio"))
+    for key in ("q", "tau"):
+        np.testing.assert_allclose(fused.signals[key], ref.signals[key], rtol=1e-7, atol=1e-7,
+                                   err_msg=key)

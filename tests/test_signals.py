@@ -1,0 +1,221 @@
+"""Interruptions (:mod:`ofsmc._signals`): a Ctrl-C or SIGTERM at any moment stops a run, a
+sweep or the paper with its status and log kept, and leaves no worker behind; waits are for
+events, never fixed sleeps."""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from conftest import cli
+
+from ofsmc.bench import RowCache, make_rows, run_rows
+from ofsmc.sim import load_result
+
+
+@pytest.fixture(scope="module")
+def warm_kernels(tmp_path_factory) -> None:
+    """Compile (or load) the numba kernels once, so that a signal sent a few seconds after a
+    command starts reaches its simulation loop, not the first compilation."""
+    out = tmp_path_factory.mktemp("warm")
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
+    for args in (["run", "--duration", "0.01"], ["run", "--controller", "asmc", "--duration",
+                                                 "0.01"]):
+        subprocess.run([sys.executable, "-m", "ofsmc", *args, "--out", str(out / "w.npz")],
+                       check=True, capture_output=True, env=env, timeout=600)
+
+
+def _spawn(args: list[str], cwd: Path) -> subprocess.Popen:
+    """``ofsmc ARGS`` in its own session, progress as plain lines on stderr (the events the
+    tests wait for)."""
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1", PYTHONUNBUFFERED="1",
+               OFSMC_PROGRESS="lines")
+    return subprocess.Popen([sys.executable, "-m", "ofsmc", *args], cwd=cwd, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+
+
+def _wait_for_line(proc: subprocess.Popen, pattern: str, *, stream: str = "stderr",
+                   timeout: float = 300.0) -> list[str]:
+    """Read the child's ``stream`` until a line matches ``pattern`` (an event: the work has
+    begun), with a generous deadline for a loaded machine; the lines read so far."""
+    import selectors
+
+    pipe = getattr(proc, stream)
+    sel = selectors.DefaultSelector()
+    sel.register(pipe, selectors.EVENT_READ)
+    seen: list[str] = []
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        if not sel.select(timeout=1.0):
+            assert proc.poll() is None, (seen, proc.communicate())
+            continue
+        line = pipe.readline()
+        if not line:
+            assert proc.poll() is None, (seen, proc.communicate())
+            continue
+        seen.append(line)
+        if re.search(pattern, line):
+            return seen
+    raise AssertionError(f"no line matching {pattern!r} within {timeout} s: {seen}")
+
+
+def _started(proc: subprocess.Popen) -> None:
+    """Wait until the child's simulation (or sweep) reports its first progress."""
+    _wait_for_line(proc, r"^ofsmc: \S+ [-+.\de]+/[-+.\de]+ \w+$")
+
+
+@pytest.mark.parametrize(("signals", "code"), [((signal.SIGINT,), 130),
+                                               ((signal.SIGINT, signal.SIGINT), 130),
+                                               ((signal.SIGTERM,), 143)])
+def test_interrupted_run_is_saved_as_interrupted(signals, code, tmp_path: Path, warm_kernels):
+    out = tmp_path / "run.npz"
+    proc = _spawn(["run", "--duration", "2000", "--out", str(out)], tmp_path)
+    _started(proc)
+    for sig in signals:  # a double tap: the second well within SETTLE of the first
+        proc.send_signal(sig)
+    printed, err = proc.communicate(timeout=60)
+    assert proc.returncode == code, err
+    assert "Traceback" not in err and "inf×" not in printed and "real-time factor" in printed
+    res = load_result(out)
+    assert res.status == "interrupted" and 0 < res.t_end < 2000
+    assert res.signals["q"].shape[0] == res.t.size and "V" in res.signals
+
+
+@pytest.mark.parametrize(("sig", "delay"), [(signal.SIGINT, 0.3), (signal.SIGTERM, 0.7),
+                                            (signal.SIGINT, 1.2), (signal.SIGTERM, 2.0)])
+def test_a_signal_at_any_moment_of_the_start_stops_the_run(sig, delay, tmp_path: Path):
+    """During the imports (trimesh swallows a KeyboardInterrupt in its own), the robot's load
+    or the kernels' — whatever the moment, the command stops with 128 + the signal and no
+    traceback, and never runs on to completion."""
+    proc = _spawn(["run", "--duration", "2000", "--out", str(tmp_path / "r.npz")], tmp_path)
+    # not a wait for the child to get somewhere: the signal is meant to land wherever the
+    # start happens to be at that moment, and the assertions hold for every moment
+    time.sleep(delay)
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 128 + int(sig), err
+    assert "Traceback" not in err and "TypeError" not in err
+
+
+def test_paper_interrupted_while_drawing_keeps_every_run(tmp_path: Path, monkeypatch, capsys):
+    import ofsmc.viz.paper_figures as pf
+
+    def stop(*args, **kwargs):
+        raise KeyboardInterrupt("SIGINT")
+
+    monkeypatch.setattr(pf, "tracking_figure", stop)
+    code, _, err = cli(["paper", "--out", str(tmp_path), "--duration", "0.05"], capsys)
+    assert code == 130
+    assert "interrupted while drawing the figures: claims not written; all 17 runs" in err
+    from ofsmc.scenarios.claims import CLAIM_RUNS
+
+    saved = sorted(p.stem for p in (tmp_path / "runs").glob("*.npz"))
+    assert saved == sorted(CLAIM_RUNS) and not (tmp_path / "claims.json").exists()
+
+
+def test_bench_interrupted_in_one_worker_caches_no_truncated_row(tmp_path: Path, warm_kernels):
+    cache = tmp_path / "cache"
+    proc = _spawn(["bench", "--robots", "two_link_planar", "--controllers", "asmc",
+                   "--noise", "0", "--duration", "2000", "--cache", str(cache)], tmp_path)
+    _started(proc)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "bench interrupted after 0 of 1 rows" in err and "Traceback" not in err
+    assert list(cache.glob("*.json")) == []
+
+
+def _descendants(pid: int) -> list[int]:
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            out.append(int(stat.parent.name))
+    return out
+
+
+def test_no_worker_outlives_a_killed_bench(tmp_path: Path, warm_kernels):
+    proc = _spawn(["bench", "--robots", "two_link_planar", "--controllers", "asmc,smc",
+                   "--noise", "0", "--duration", "2000", "--workers", "2", "--cache", "none"],
+                  tmp_path)
+    _started(proc)
+    deadline = time.time() + 300
+    workers = _descendants(proc.pid)
+    while len(workers) < 2 and time.time() < deadline:  # the pool forks after the start
+        time.sleep(0.1)
+        workers = _descendants(proc.pid)
+    assert len(workers) >= 2, "the pool's workers did not start"
+    proc.kill()
+    proc.communicate(timeout=30)
+    deadline = time.time() + 10
+    alive = workers
+    while alive and time.time() < deadline:
+        time.sleep(0.2)
+        alive = [w for w in alive if Path(f"/proc/{w}").exists()
+                 and "Z" not in Path(f"/proc/{w}/stat").read_text().rsplit(")", 1)[1][:3]]
+    assert alive == [], f"orphan workers {alive}"
+
+
+def test_paper_interrupted_writes_no_claims(tmp_path: Path, warm_kernels):
+    """Signalled after its first run finished: that run is saved whole, the one it was in (if
+    its loop had begun) as interrupted, and no figure or claim is drawn from a truncated
+    run."""
+    proc = _spawn(["paper", "--out", str(tmp_path / "paper")], tmp_path)
+    line = _wait_for_line(proc, r"^\[ ?1/\d+\] ", stream="stdout")[-1]
+    first = re.match(r"\[\s*1/\d+\]\s+(\S+)", line).group(1)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "no figures or claims written" in err and "Traceback" not in err
+    assert not (tmp_path / "paper" / "claims.json").exists()
+    runs = {r.stem: load_result(r).status for r in (tmp_path / "paper" / "runs").glob("*.npz")}
+    # the first run to end was saved whole (ok, or an escape a claim measures)
+    assert runs[first] in ("ok", "diverged"), runs
+    assert set(runs.values()) <= {"ok", "diverged", "interrupted"}
+
+
+def test_interrupted_rows_are_never_cached(tmp_path: Path, monkeypatch):
+    import ofsmc.bench.executors as ex
+
+    rows = make_rows(["two_link_planar"], ["smc", "asmc"], duration=0.05)
+    cache = RowCache(tmp_path)
+
+    def fake(row):
+        return {"robot": row.robot, "controller": row.controller, "seed": 0,
+                "status": "interrupted", "diverged": False, "t_end": 0.01,
+                "rms_error": 0.0, "rms_error_joints": [0.0, 0.0]}
+
+    monkeypatch.setattr(ex, "run_row", fake)
+    with pytest.raises(KeyboardInterrupt):
+        run_rows(rows, cache=cache)
+    assert list(tmp_path.glob("*.json")) == []
+
+
+def test_a_double_tap_interrupts_once() -> None:
+    """A second Ctrl-C right after the first is recorded, not raised (it could otherwise land
+    between the shielded blocks that keep the log and save it); a later one raises again."""
+    from ofsmc._signals import SETTLE, exit_code, terminate_as_interrupt
+
+    caught = 0
+    with terminate_as_interrupt():  # raise_signal: delivered before it returns, no waiting
+        try:
+            signal.raise_signal(signal.SIGINT)
+        except KeyboardInterrupt:
+            caught += 1
+        signal.raise_signal(signal.SIGINT)  # within SETTLE of the first: recorded only
+        assert caught == 1 and exit_code() == 130
+        time.sleep(SETTLE + 0.1)  # the property itself is about time: past the window
+        with pytest.raises(KeyboardInterrupt):
+            signal.raise_signal(signal.SIGTERM)
+    assert exit_code() == 143
+
