@@ -63,9 +63,11 @@ def congruence_into(L, X, tmp, out, inner):
 @njit(cache=True)
 def expm_sym_into(A, E, term, tmp):
     """``E = exp(A)`` of a small symmetric A: scaling and squaring around an even-degree
-    Taylor polynomial. An even Taylor polynomial of ``e^x`` is > 0 for every real x, so the
-    result is positive definite for every symmetric A, in floating point too (the log-det
-    adaptation relies on it: :func:`ofsmc.control.adaptation.mirror_update`)."""
+    Taylor polynomial. An even Taylor polynomial of ``e^x`` is > 0 for every real x, so no
+    rounding of the series makes an eigenvalue negative: E is positive definite in floating
+    point wherever its condition number ``e^(λmax − λmin)`` stays well below 1/ε (entries of
+    ±3 are tested; the log-det adaptation, :func:`ofsmc.control.adaptation.mirror_update`,
+    takes steps ‖A‖ ≤ 0.01)."""
     n = A.shape[0]
     norm = 0.0
     for i in range(n):

@@ -206,6 +206,36 @@ def test_update_is_step_and_allocates_nothing(name, velocity) -> None:
     grown = [s for s in after.compare_to(before, "filename")
              if "ofsmc" in str(s.traceback) and s.count_diff > 0]
     assert grown == []
+    # nothing transient either, beyond what entering any compiled function takes: the traced
+    # peak of a call is that of an empty function of as many arguments (the computed torque's
+    # RNEA once made three arrays per sample)
+    from numba import njit
+
+    @njit
+    def empty(t, p, q, v, lim, F, I, X, XI, W, out):
+        return 0
+
+    rt, buf = a.__dict__["_rt"], np.zeros(a.__dict__["_rt"].out_size)
+    empty(0.0, 1e-3, rows[0][1], np.zeros(0), a.limits, rt.F, rt.I, rt.X, rt.XI, rt.W, buf)
+
+    def peak(call) -> int:
+        """The largest traced memory one call needs beyond what was held before it [B]."""
+        most = 0
+        tracemalloc.start()
+        for t, *qv in rows[:50]:
+            tracemalloc.reset_peak()
+            base = tracemalloc.get_traced_memory()[0]
+            call(t, *qv)
+            most = max(most, tracemalloc.get_traced_memory()[1] - base)
+        tracemalloc.stop()
+        return most
+
+    a.reset(robot.posture())
+    none = np.zeros(0)
+    mine = peak(lambda t, q, v=None: a.update(t, 1e-3, q, v))
+    floor = peak(lambda t, q, v=none: empty(t, 1e-3, q, v, a.limits, rt.F, rt.I, rt.X, rt.XI,
+                                             rt.W, buf))
+    assert mine <= floor + 64, (mine, floor)
 
 
 def test_a_period_is_refused_by_name_and_max_period_error_is_the_users() -> None:

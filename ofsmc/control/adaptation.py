@@ -159,10 +159,10 @@ def mirror_update(theta, g, blocks, gamma_b, dt, out):
     definite, and a congruence ``L X Lᵀ`` of a positive definite X by an invertible L is
     positive definite — for any step size. The exponential is an even-degree Taylor polynomial
     after scaling and squaring (:func:`~ofsmc.dense.expm_sym_into`), positive definite by the
-    same argument, not only in exact arithmetic. A size-1 block is the 1×1 case,
-    ``x⁺ = x exp(−γ Δt x g)`` (the log-barrier of x): always > 0. Both are capped to a relative
-    step of :data:`MAX_RELATIVE_STEP` per sample (a trust region that keeps the exponential
-    map, hence the cone).
+    same argument in floating point too, at the trust region's step sizes. A size-1 block is
+    the 1×1 case, ``x⁺ = x exp(−γ Δt x g)`` (the log-barrier of x): always > 0. Both are
+    capped to a relative step of :data:`MAX_RELATIVE_STEP` per sample (a trust region that
+    keeps the exponential map, hence the cone).
     """
     J, G, L = np.empty((4, 4)), np.empty((4, 4)), np.empty((4, 4))
     A, E, T1, T2 = np.empty((4, 4)), np.empty((4, 4)), np.empty((4, 4)), np.empty((4, 4))

@@ -225,9 +225,11 @@ class Controller(ABC):
         :attr:`max_period_error`; the law runs at its own ``dt``), ``q_measured`` (and
         ``v_measured`` without an observer).
 
-        On the compiled step it allocates nothing: the result is a view of one of two
-        buffers used in turn, valid until the call after next (copy it to keep it). Every
-        check of :meth:`step` applies; a refused sample raises
+        On the compiled step with a compiled reference (:class:`~ofsmc.reference.Sinusoid`,
+        :class:`~ofsmc.reference.FilteredSquareWave`; another reference is called from Python
+        each sample) it allocates nothing: the result is a view of one of two buffers used in
+        turn, valid until the call after next (copy it to keep it). ``period`` must be a real
+        number. Every check of :meth:`step` applies; a refused sample raises
         :class:`~ofsmc.errors.MeasurementError` with the state and the last torque intact.
         """
         rt = self.__dict__.get("_rt")
@@ -238,13 +240,14 @@ class Controller(ABC):
         v = self._none if v_measured is None else _as_sample_fast(v_measured, rt.n, "v")
         if type(t) is not float:
             t = _float_or_nan(t)
-        if type(period) is not float:
-            period = _float_or_nan(period)
+        p = period if type(period) is float else _number_or_nan(period)
+        if not p == p:  # NaN is the kernel's "unchecked": a period that is no number fails
+            p = math.inf
         nxt = 1 - self._cur
         out = self._outs[nxt]
         if rt.ref_code == 0:
             self._reference_into(rt, t, out)
-        code = self._kernel(t, period, q, v, self.limits, rt.F, rt.I, rt.X, rt.XI, rt.W, out)
+        code = self._kernel(t, p, q, v, self.limits, rt.F, rt.I, rt.X, rt.XI, rt.W, out)
         if code:
             self._refuse(rt, code, t, period, q_measured, v_measured)
         self._cur = nxt
@@ -268,7 +271,7 @@ class Controller(ABC):
         raise self._rejected(t, q)
 
     def _check_period(self, period) -> None:
-        p = _float_or_nan(period)
+        p = _number_or_nan(period)
         if not (math.isfinite(p) and abs(p - self.dt) <= self.max_period_error * self.dt):
             raise MeasurementError(
                 f"{self.name}: period={period!r} s is off the control period dt={self.dt:g} s "
@@ -302,8 +305,7 @@ class Controller(ABC):
             if code:
                 self._refuse(rt, code, t, math.nan, q_measured, v_measured)
             self._cur = 1 - self._cur
-            self._outs[self._cur] = out
-            self._taus[self._cur] = out[:n]
+            self._outs[self._cur][:] = out  # the signals; the returned array stays the caller's
             return out[:n]
         t, q_measured, v_measured = self._check_sample(t, q_measured, v_measured)
         saved = self._save()
@@ -423,6 +425,13 @@ def _as_sample_fast(x, n: int, name: str = "q"):
     if type(x) is np.ndarray and x.dtype is _F64 and x.shape == (n,) and x.flags.c_contiguous:
         return x
     return as_vector(f"{name}_measured", x, n, error=MeasurementError)
+
+
+def _number_or_nan(x) -> float:
+    """A real number as a float (NaN for anything else: text, None, complex)."""
+    if isinstance(x, str | bytes) or x is None:
+        return math.nan
+    return _float_or_nan(x)
 
 
 def _float_or_nan(x) -> float:

@@ -182,8 +182,8 @@ def control_law(lc, w, qm, qu, vh, qd, qd_d, qdd_d, theta, S, tau_cmd):
     else:  # computed torque: M̂(q)(q̈_d − K_d e2 − K_p e1) + Ĉ(q, q̇)q̇ + ĝ
         for i in range(n):
             w.ar[i] = qdd_d[i] - gn.kd[i] * (vh[i] - qd_d[i]) - gn.kp[i] * (qu[i] - qd[i])
-        T.rnea_kin(lc.tree.parent, lc.tree.kind, lc.tree.axis, w.R, w.Pm, lc.param.pi0,
-                   lc.tree.g, vh, w.ar, tau_cmd)
+        ps = w.passes
+        T.rnea_ws(kin, lc.param.pi0, lc.tree.g, vh, w.ar, tau_cmd, (ps[0], ps[1], ps[2]))
         for i in range(n):
             tau_cmd[i] += lc.param.arm_known[i] * w.ar[i]
 

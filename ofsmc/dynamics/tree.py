@@ -376,7 +376,16 @@ def _backward(parent, kind, axis, R, P, pi, V, A, F, out):
 def rnea_kin(parent, kind, axis, R, P, pi, g, w, a, out):
     """RNEA on precomputed joint transforms (armature not included)."""
     n = parent.size
-    V, A, F = np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6))
+    rnea_ws((parent, kind, axis, R, P), pi, g, w, a, out,
+            (np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6))))
+
+
+@njit(cache=False)  # internal: compiled with its caller (see _numba_cache)
+def rnea_ws(kin, pi, g, w, a, out, ws):
+    """:func:`rnea_kin` on ``kin = (parent, kind, axis, R, P)`` in the caller's workspace
+    ``ws = (V, A, F)`` (no allocation: the loop's form)."""
+    parent, kind, axis, R, P = kin
+    V, A, F = ws
     _forward(parent, kind, axis, R, P, w, a, g, V, A)
     _backward(parent, kind, axis, R, P, pi, V, A, F, out)
 

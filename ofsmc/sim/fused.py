@@ -251,17 +251,6 @@ def _chunk_many(args, limit, n, codes, k_done):
         k_done[i] = k
 
 
-@njit(cache=True)
-def _chunk_many(args, limit, n, codes, k_done):
-    """Advance each loop of the batch to sample ``min(limit, n[i])`` unless it has stopped."""
-    for i in range(len(args)):
-        if codes[i] != 0 or k_done[i] >= n[i]:
-            continue
-        code, k = _chunk(k_done[i], min(limit, n[i]), *args[i])
-        codes[i] = code
-        k_done[i] = k
-
-
 @njit(cache=False)  # internal: compiled with its caller (see _numba_cache)
 def _accel(pl, q, v, tau, out, R, P, net, ws):
     """The plant's acceleration under the held torque minus its joint friction."""

@@ -294,8 +294,8 @@ def _prepare(plant_robot, controller: Controller, cfg: SimConfig, meta: dict | N
     if not math.isclose(float(controller.dt), float(cfg.dt), rel_tol=1e-12, abs_tol=0.0):
         # the period is the controller's (its observer and adaptation are discretized at
         # it): a loop at another period would run a different controller silently
-        raise ConfigError(f"the controller was built for dt={controller.dt:g} s but the run's "
-                          f"SimConfig has dt={cfg.dt:g} s: build it with the run's period (or "
+        raise ConfigError(f"the controller was built for dt={controller.dt!r} s but the run's "
+                          f"SimConfig has dt={cfg.dt!r} s: build it with the run's period (or "
                           "run at its own)")
     nv = plant_robot.nv
     if controller.robot.nv != nv:
