@@ -464,15 +464,6 @@ class Robot:
         y -= pin.computeJointTorqueRegressor(self._model_nog, self._data_nog, qp, w2, self._zeros)
         return y.reshape(self.nv, -1)  # a 1-joint arm's (1, 10) comes back from Boost as (10,)
 
-    def _full_regressor_w(
-        self, q: FloatArray, w1: FloatArray, w2: FloatArray, a_r: FloatArray
-    ) -> FloatArray:
-        """:meth:`_full_regressor` from precomputed ``w1 = (v + v_r)/2``, ``w2 = (v − v_r)/2``."""
-        qp = self._to_pin(q)
-        y = pin.computeJointTorqueRegressor(self.model, self.data, qp, w1, a_r)
-        y -= pin.computeJointTorqueRegressor(self._model_nog, self._data_nog, qp, w2, self._zeros)
-        return y.reshape(self.nv, -1)  # a 1-joint arm's (1, 10) comes back from Boost as (10,)
-
     def _regressor_and_known(
         self, q: FloatArray, v: FloatArray, v_r: FloatArray, a_r: FloatArray
     ) -> tuple[FloatArray, FloatArray | None]:
