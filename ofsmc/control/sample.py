@@ -179,7 +179,7 @@ def _v(buf, I, k):
     return buf[o:o + I[2 * k + 1]]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # inlined: its views' reference counts can be pruned
 def unpack(F, I, X, XI, W, out):
     """The buffers as named tuples of views: ``(Constants, State, Work, Out)``."""
     si = _v(I, I, SLOT.I_scalars)
