@@ -93,6 +93,11 @@ def update_fields(theta, g, law, gamma, lo, hi, inv_delta, floor, ceil, blocks, 
                   out):
     """:func:`adaptation_update` with the :class:`AdaptArrays` fields spread (how Python calls
     it: entering compiled code with a named tuple costs ~10 µs, with its arrays ~1 µs)."""
+    _update(theta, g, law, gamma, lo, hi, inv_delta, floor, ceil, blocks, gamma_b, dt, out)
+
+
+@njit(cache=False)  # internal: compiled with its caller (see ofsmc._numba_cache)
+def _update(theta, g, law, gamma, lo, hi, inv_delta, floor, ceil, blocks, gamma_b, dt, out):
     if law == LOG_DET:
         mirror_update(theta, g, blocks, gamma_b, dt, out)
         return
@@ -108,14 +113,14 @@ def update_fields(theta, g, law, gamma, lo, hi, inv_delta, floor, ceil, blocks, 
         out[j] = th
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def adaptation_update(theta, g, ad, dt, out):
     r"""One sample of the law ``ad`` (an :class:`AdaptArrays`) given :math:`g = Y^T S` (the
     compiled law forms it without Y): the gradient law (16)–(17),
     :math:`\hat\theta^+ = \hat\theta + \Delta t\,\mathrm{Proj}(\hat\theta, -\Gamma g)` kept in
     ``[a − δ, b + δ]``, or the log-det law (:func:`mirror_update`)."""
-    update_fields(theta, g, ad.law, ad.gamma, ad.lo, ad.hi, ad.inv_delta, ad.floor, ad.ceil,
-                  ad.blocks, ad.gamma_b, dt, out)
+    _update(theta, g, ad.law, ad.gamma, ad.lo, ad.hi, ad.inv_delta, ad.floor, ad.ceil,
+            ad.blocks, ad.gamma_b, dt, out)
 
 
 @njit(cache=True)

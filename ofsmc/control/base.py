@@ -208,9 +208,9 @@ class Controller(ABC):
             rt.reset(q0.copy(), v_obs0, ref, t0, self._theta_start())
             # two output buffers, used in turn by update(): a refused sample leaves the last
             # torque intact; views made once, so a call allocates nothing
-            self._outs = [np.zeros(rt.out_size), np.zeros(rt.out_size)]
-            self._taus = [o[:nv] for o in self._outs]
-            self._cur = 0
+            self._outs = [np.zeros(rt.out_size), np.zeros(rt.out_size), np.zeros(rt.out_size)]
+            self._taus = [o[:nv] for o in self._outs[:2]]
+            self._cur = 0  # the buffer of the last sample: 0, 1 (update's, in turn), 2 (step's)
             self._none = np.zeros(0)
             from ofsmc.control.sample import step_kernel
 
@@ -243,7 +243,7 @@ class Controller(ABC):
         p = period if type(period) is float else _number_or_nan(period)
         if not p == p:  # NaN is the kernel's "unchecked": a period that is no number fails
             p = math.inf
-        nxt = 1 - self._cur
+        nxt = _NEXT[self._cur]
         out = self._outs[nxt]
         if rt.ref_code == 0:
             self._reference_into(rt, t, out)
@@ -304,8 +304,8 @@ class Controller(ABC):
                                 out)
             if code:
                 self._refuse(rt, code, t, math.nan, q_measured, v_measured)
-            self._cur = 1 - self._cur
-            self._outs[self._cur][:] = out  # the signals; the returned array stays the caller's
+            self._outs[2] = out  # the signals' buffer; update() writes only into 0 and 1
+            self._cur = 2
             return out[:n]
         t, q_measured, v_measured = self._check_sample(t, q_measured, v_measured)
         saved = self._save()
@@ -416,6 +416,8 @@ class Controller(ABC):
 
 
 _F64 = np.dtype(np.float64)
+#: update()'s next buffer after the last sample's (step's buffer, 2, is never reused)
+_NEXT = (1, 0, 0)
 
 
 def _as_sample_fast(x, n: int, name: str = "q"):
