@@ -43,7 +43,9 @@ def rtf(tree: str, robot: str, params: str) -> float:
     env = dict(os.environ, PYTHONPATH=os.path.abspath(tree), OPENBLAS_NUM_THREADS="1",
                NUMBA_CACHE_DIR=_CACHES[tree])
     out = subprocess.run([sys.executable, "-c", _SNIPPET, robot, params], env=env,
-                         capture_output=True, text=True, check=True, cwd=os.path.abspath(tree))
+                         capture_output=True, text=True, cwd=os.path.abspath(tree))
+    if out.returncode != 0:
+        raise SystemExit(f"{tree} {robot} {params}: the run failed\n{out.stderr[-3000:]}")
     return float(json.loads(out.stdout.strip().splitlines()[-1]))
 
 

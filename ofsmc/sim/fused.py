@@ -30,6 +30,7 @@ import numba
 import numpy as np
 from numba import njit
 
+from ofsmc.control.law import Tree
 from ofsmc.control.sample import CompiledSample, compiled_support, control_sample, unpack
 from ofsmc.dynamics import tree as T
 from ofsmc.observers.base import ReferenceSample
@@ -50,12 +51,7 @@ def fused_support(controller) -> str:
 class Plant(NamedTuple):
     """The plant's compiled tree, parameters, armature and joint friction."""
 
-    parent: np.ndarray
-    kind: np.ndarray
-    axis: np.ndarray
-    rot: np.ndarray
-    pos: np.ndarray
-    g: np.ndarray
+    tree: Tree
     pi: np.ndarray
     armature: np.ndarray
     damping: np.ndarray
@@ -145,7 +141,7 @@ def plan_fused(plant, controller, cfg, sensor, q0, v0) -> FusedPlan:
     QD, QDD, QDDD = reference_table(controller.reference, n, cfg.dt)
     delay = int(cfg.noise.delay)
     return FusedPlan(
-        plant=Plant(tree.parent, tree.kind, tree.axis, tree.rot, tree.pos, tree.gravity,
+        plant=Plant(Tree(tree.parent, tree.kind, tree.axis, tree.rot, tree.pos, tree.gravity),
                     tree.pi, tree.armature, plant.damping, plant.coulomb, bool(plant.friction)),
         sensing=Sensing(sensor.w_q if sensor.w_q is not None else np.zeros((0, nv)),
                         sensor.w_tau if sensor.w_tau is not None else np.zeros((0, nv)),
@@ -258,14 +254,16 @@ def _accel(pl, q, v, tau, out, R, P, net, ws):
         net[i] = tau[i]
         if pl.friction:
             net[i] -= pl.damping[i] * v[i] + pl.coulomb[i] * math.tanh(v[i] / COULOMB_VELOCITY)
-    T.joint_transforms(pl.parent, pl.kind, pl.axis, pl.rot, pl.pos, q, R, P)
-    T.aba_ws((pl.parent, pl.kind, pl.axis, R, P), pl.pi, pl.g, pl.armature, v, net, out, ws)
+    tr = pl.tree
+    T.joint_transforms(tr.parent, tr.kind, tr.axis, tr.rot, tr.pos, q, R, P)
+    T.aba_ws((tr.parent, tr.kind, tr.axis, R, P), pl.pi, tr.g, pl.armature, v, net, out, ws)
 
 
 @njit(cache=True)
 def _chunk(k0, k1, pl, se, run, st, ctl, lim, L):
     """Samples ``[k0, k1)``: sensor → the compiled control sample → logs → RK4 plant."""
-    c, s, w, o = unpack(*ctl)
+    F, I, X, XI, W, out = ctl
+    c, s, w, o = unpack(F, I, X, XI, W, out)
     q, v = st.q, st.v
     n = q.size
     qm, ta, qs, vs = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
