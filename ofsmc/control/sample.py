@@ -38,7 +38,15 @@ from numba import njit
 
 from ofsmc.control.adaptation import NO_ADAPTATION, AdaptArrays
 from ofsmc.control.kernels import clip_into
-from ofsmc.control.law import Gains, LawConstants, LawWork, Parameterization, Tree, control_law
+from ofsmc.control.law import (
+    SLIDING,
+    Gains,
+    LawConstants,
+    LawWork,
+    Parameterization,
+    Tree,
+    control_law,
+)
 from ofsmc.dynamics import tree as T
 from ofsmc.observers.base import ReferenceSample, VelocityForm, compiled_start
 from ofsmc.observers.kernels import (
@@ -411,11 +419,10 @@ class CompiledSample:
         sizes = ([a.size for a in fparts] + [a.size for a in iparts]
                  + [_size(shape, dims) for table in (X_SLOTS, W_SLOTS, OUT_SLOTS)
                     for shape in table.values()])
-        table, buffers = [], ("F",) * len(F_SLOTS) + ("I",) * len(I_SLOTS) + \
-            ("X",) * len(X_SLOTS) + ("W",) * len(W_SLOTS) + ("out",) * len(OUT_SLOTS)
-        at = dict.fromkeys(("F", "I", "X", "W", "out"), 0)
-        at["I"] = _HEAD
-        for buf, size in zip(buffers, sizes, strict=True):
+        table: list[int] = []
+        at = dict.fromkeys((b for b, _ in _LAYOUTS), 0)
+        at["I"] = _HEAD  # the offset table heads I
+        for (buf, _), size in zip(_ALL, sizes, strict=True):
             table += [at[buf], size]
             at[buf] += size
         self.F = np.concatenate(fparts)
@@ -430,7 +437,7 @@ class CompiledSample:
         self.keys = tuple(k for k in ("q_d", "qd_d", "qdd_d", "q_hat", "v_hat", "S",
                                       "theta_hat", "tau_cmd", "tau")
                           if (vform.code != MEASURED or k not in ("q_hat", "v_hat"))
-                          and (form.code == 0 or k not in ("S", "theta_hat")))
+                          and (form.code == SLIDING or k not in ("S", "theta_hat")))
         self.out = np.zeros(self.out_size)
 
     @staticmethod
