@@ -282,7 +282,9 @@ def _scenario_from_args(args: argparse.Namespace):
     model = {"lock": _lock_option(args.lock), "friction": args.friction or None,
              "armature": args.armature or None, "repair_inertia": args.repair_inertia or None}
     settings += [(k, v, "--" + k.replace("_", "-")) for k, v in model.items() if v is not None]
+    said: dict[str, str] = {}  # each setting's path → how the user gave it (once only)
     for path, value, flag in settings:
+        said[path] = flag
         try:
             scn = override(scn, path, value)
         except ConfigError as err:
@@ -291,6 +293,10 @@ def _scenario_from_args(args: argparse.Namespace):
         key, sep, value = item.partition("=")
         if not sep:
             raise ConfigError(f"--set {item!r}: expected FIELD=VALUE")
+        if key.strip() in said:  # two values for one setting: neither may be dropped
+            raise ConfigError(f"--set {item.strip()}: {key.strip()} is already given by "
+                              f"{said[key.strip()]}; give each setting once")
+        said[key.strip()] = f"--set {item.strip()}"
         try:
             scn = override(scn, key.strip(), value.strip())
         except ConfigError as err:

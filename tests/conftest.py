@@ -61,8 +61,11 @@ def cli(argv, capsys) -> tuple[int, str, str]:
 
 
 def assert_one_line_error(err: str, pattern: str) -> None:
+    """One line of error on stderr (the first-use notice of a cold kernel cache aside: it is
+    information, printed before the command runs, and a test run alone may meet it)."""
     assert "Traceback" not in err
-    lines = [ln for ln in err.strip().splitlines() if ln.strip()]
+    lines = [ln for ln in err.strip().splitlines()
+             if ln.strip() and not ln.startswith("ofsmc: first use:")]
     assert len(lines) == 1, err
     assert re.search(pattern, lines[0]), lines[0]
 

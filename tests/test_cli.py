@@ -132,6 +132,9 @@ def test_progress_bar_on_a_terminal() -> None:
     (["--robot", "no_such_robot"], r"unknown robot"),
     (["--lock", "nosuch"], r"cannot lock 'nosuch'"),
     (["--lock", "joint1=abc"], r"position 'abc' is not a number"),
+    (["--dt", "0.001", "--set", "sim.dt=0.002"], r"sim.dt is already given by --dt"),
+    (["--set", "sim.duration=0.6", "--set", "sim.duration=0.5"],
+     r"sim.duration is already given by --set sim.duration=0.6"),
 ])
 def test_run_refuses_bad_options_in_one_line(argv, pattern, tmp_path: Path, capsys):
     code, _, err = cli(["run", *argv, "--out", str(tmp_path / "x.npz")], capsys)
