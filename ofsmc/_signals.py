@@ -11,6 +11,7 @@ import logging
 import os
 import signal
 import threading
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 
@@ -35,8 +36,6 @@ _raised_at: list[float] = []
 
 
 def _raise_interrupt(signum, frame) -> None:
-    import time
-
     _last.append(signum)
     now = time.monotonic()
     if _raised_at and now - _raised_at[-1] < SETTLE:

@@ -88,16 +88,35 @@ def test_interrupted_run_is_saved_as_interrupted(signals, code, tmp_path: Path, 
     assert res.signals["q"].shape[0] == res.t.size and "V" in res.signals
 
 
-@pytest.mark.parametrize(("sig", "delay"), [(signal.SIGINT, 0.3), (signal.SIGTERM, 0.7),
-                                            (signal.SIGINT, 1.2), (signal.SIGTERM, 2.0)])
-def test_a_signal_at_any_moment_of_the_start_stops_the_run(sig, delay, tmp_path: Path):
+def _catches(pid: int, sig: int) -> bool:
+    """Whether process ``pid`` has a handler for ``sig`` (its ``SigCgt`` mask in /proc)."""
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("SigCgt:"):
+                return bool(int(line.split()[1], 16) >> (int(sig) - 1) & 1)
+    except OSError:
+        pass
+    return False
+
+
+def _wait_until_caught(proc: subprocess.Popen, sig: int, timeout: float = 120.0) -> None:
+    """Wait (polling, with a deadline) until the child handles ``sig``: an event, not a time."""
+    deadline = time.monotonic() + timeout
+    while not _catches(proc.pid, sig):
+        assert proc.poll() is None, "the child ended before it handled the signal"
+        assert time.monotonic() < deadline, f"the child never handled signal {sig}"
+        time.sleep(0.005)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_at_any_moment_of_the_start_stops_the_run(sig, tmp_path: Path):
     """During the imports (trimesh swallows a KeyboardInterrupt in its own), the robot's load
-    or the kernels' — whatever the moment, the command stops with 128 + the signal and no
-    traceback, and never runs on to completion."""
+    or the kernels' — the command stops with 128 + the signal and no traceback, and never runs
+    on to completion. The signal is sent at an event of the child's start — the moment ofsmc's
+    main installs its handlers, before the heavy imports it defers — never after a guessed
+    time. (Earlier than that the interpreter itself is starting: not ofsmc's to handle.)"""
     proc = _spawn(["run", "--duration", "2000", "--out", str(tmp_path / "r.npz")], tmp_path)
-    # not a wait for the child to get somewhere: the signal is meant to land wherever the
-    # start happens to be at that moment, and the assertions hold for every moment
-    time.sleep(delay)
+    _wait_until_caught(proc, signal.SIGTERM)  # ofsmc's own handler: its main has begun
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 128 + int(sig), err
@@ -201,10 +220,17 @@ def test_interrupted_rows_are_never_cached(tmp_path: Path, monkeypatch):
     assert list(tmp_path.glob("*.json")) == []
 
 
-def test_a_double_tap_interrupts_once() -> None:
+def test_a_double_tap_interrupts_once(monkeypatch) -> None:
     """A second Ctrl-C right after the first is recorded, not raised (it could otherwise land
-    between the shielded blocks that keep the log and save it); a later one raises again."""
+    between the shielded blocks that keep the log and save it); a later one raises again. The
+    module's clock is the test's: "later" is set, not slept."""
+    import types
+
+    import ofsmc._signals as sg
     from ofsmc._signals import SETTLE, exit_code, terminate_as_interrupt
+
+    now = [1000.0]
+    monkeypatch.setattr(sg, "time", types.SimpleNamespace(monotonic=lambda: now[0]))
 
     caught = 0
     with terminate_as_interrupt():  # raise_signal: delivered before it returns, no waiting
@@ -214,7 +240,7 @@ def test_a_double_tap_interrupts_once() -> None:
             caught += 1
         signal.raise_signal(signal.SIGINT)  # within SETTLE of the first: recorded only
         assert caught == 1 and exit_code() == 130
-        time.sleep(SETTLE + 0.1)  # the property itself is about time: past the window
+        now[0] += SETTLE + 0.1  # past the window
         with pytest.raises(KeyboardInterrupt):
             signal.raise_signal(signal.SIGTERM)
     assert exit_code() == 143
