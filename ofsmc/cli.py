@@ -137,7 +137,27 @@ def get_argument_parser() -> argparse.ArgumentParser:
                    help="the torques were measured at the samples (default: held over each "
                    "sample, as a controller commands them)")
     p.add_argument("--friction", action="store_true", help="identify joint friction too")
-    p.add_argument("--armature", action="store_true", help="identify rotor armature too")
+    p.add_argument("--armature", action="store_true", help="identify rotor armature too "
+                   "(it regroups with the body's inertia about the axis where only the sum "
+                   "is seen)")
+    p.add_argument("--method", default="ls", choices=("ls", "iv"),
+                   help="ls: weighted least squares; iv: IDIM-IV, instruments from the run's "
+                   "closed loop simulated with the estimate, with the Hausman test of LS "
+                   "(result files only)")
+    p.add_argument("--holdout", type=float, default=0.2, metavar="SHARE",
+                   help="share of each log (its end) kept out of the fit for validation "
+                   "(default 0.2; 0: none)")
+    p.add_argument("--validate", nargs="+", default=(), metavar="FILE",
+                   help="validate on these files instead of a held-out share")
+    p.add_argument("--prior", default="urdf", metavar="urdf|box|FILE",
+                   help="--consistent: the prior the log-det divergence pulls towards (the "
+                   "URDF's values, a box guess, or a parameters file)")
+    p.add_argument("--weight", type=float, default=None,
+                   help="--consistent: the divergence's weight (default: chosen on the "
+                   "held-out data)")
+    p.add_argument("--min-speed", type=float, default=None, metavar="RAD_S",
+                   help="leave out rows of a joint slower than this (default 0.05 with "
+                   "--friction, else 0)")
     p.add_argument("--lock", metavar="J1,J2=POS", help="joints locked in the runs")
     p.add_argument("--out", help="write the parameters (JSON) here")
     p.add_argument("--urdf", help="write a copy of the URDF with the identified inertias "
@@ -617,8 +637,27 @@ def cmd_identify(args: argparse.Namespace) -> int:
     robot = load_robot(robot_name, params="base", friction=args.friction,
                        armature=args.armature,
                        lock=None if lock is None else lock_map(lock))
+    for flag, value, default in (("--prior", args.prior, "urdf"),
+                                 ("--weight", args.weight, None)):
+        if value != default and not args.consistent:
+            raise ConfigError(f"{flag} shapes the consistent solution only: add --consistent")
+    if args.validate and args.holdout != 0.2:
+        raise ConfigError("--holdout and --validate both choose the validation data: give one")
+    prior = args.prior
+    if prior not in ("urdf", "box"):
+        from ofsmc.ident import read_parameters
+
+        prior = read_parameters(prior)
+    instruments = None
+    if args.method == "iv":
+        from ofsmc.scenarios import closed_loop_instruments
+
+        instruments = closed_loop_instruments()
     ident = identify(args.files, robot, params=args.params, consistent=args.consistent,
-                     cutoff=args.cutoff, held=not args.sampled_torque)
+                     cutoff=args.cutoff, held=not args.sampled_torque, method=args.method,
+                     instruments=instruments, holdout=0.0 if args.validate else args.holdout,
+                     validate=args.validate, prior=prior, weight=args.weight,
+                     min_speed=args.min_speed)
     report = ident.to_dict()
     if args.out:
         report["out"] = str(ident.save(args.out))
@@ -634,9 +673,30 @@ def cmd_identify(args: argparse.Namespace) -> int:
           f"{len(args.files)} file(s); stacked regressor condition number "
           f"{ident.condition_number:.3g}")
     print("residual RMS per joint [N·m]: " + "  ".join(f"{x:.3g}" for x in ident.residual_rms))
-    print(f"{ident.effective_samples:.0f} independent samples at the {args.cutoff:g} Hz cutoff; "
-          "the position noise reaching q̈ explains at most "
-          f"{max(ident.noise_share, default=0.0):.1%} of a joint's torque")
+    if ident.heldout_rms is not None:
+        print(f"held-out RMS per joint [N·m] ({ident.heldout}, {ident.heldout_samples} "
+              "samples): " + "  ".join(f"{x:.3g}" for x in ident.heldout_rms))
+    else:
+        print("no held-out data (--holdout 0): the residual above is on the fit's own data")
+    if ident.unexplained:
+        print(f"{ident.unexplained:.1%} of the rows were left out: the rigid-body model did not "
+              "explain them (residual beyond 6 robust σ)")
+    print(f"{ident.effective_samples:.0f} effective samples of {ident.samples} (σ from the HAC "
+          f"sandwich over {ident.bandwidth} lags); the position noise reaching q̈ explains at "
+          f"most {max(ident.noise_share, default=0.0):.1%} of a joint's torque")
+    if ident.hausman:
+        print(f"IV: {ident.iterations} iterations; {ident.hausman['verdict']}")
+    if ident.consistent:
+        moved = ident.moved or {}
+        print(f"prior: {ident.prior}; divergence weight {ident.weight:.3g}"
+              + (" (chosen on the held-out data)" if ident.weights_tried else "")
+              + f"; the base parameters fit to {moved.get('base_misfit_sigma', 0):.2g} σ RMS")
+        for b, name in enumerate(ident.joint_names[: len(moved.get('mass_change', []))]):
+            share = (ident.unseen or {}).get("mass_share_unseen", {}).get(name, 0.0)
+            print(f"  {name:24s} mass {moved['mass_change'][b]:+.1%} from the prior, divergence "
+                  f"{moved['divergence'][b]:.3g}; {share:.0%} of its mass is unseen by the data")
+        print(f"the data cannot see {(ident.unseen or {}).get('dimension', 0)} of "
+              f"{(ident.unseen or {}).get('of', 0)} directions: there the prior decides")
     if ident.nonphysical_bodies:
         print("the unconstrained full solution leaves non-physical: "
               + ", ".join(ident.nonphysical_bodies))

@@ -246,3 +246,110 @@ def test_the_exciting_reference_keeps_half_the_velocity_limit(name):
     v = ctl.reference.sample(np.linspace(0.0, 60.0, 60001))[1]
     assert np.all(np.abs(v).max(axis=0) <= 0.5 * plant.velocity_limit)
 
+
+
+@pytest.mark.parametrize("name", ["ur5", "panda", "kinova", "three_link_planar_vertical"])
+def test_armature_regroups_and_is_identified_on_every_arm(name, tmp_path) -> None:
+    """τ = RNEA + I_a q̈: the armature of a joint whose body turns about that axis only (the
+    first joint) is one base parameter with the body's inertia about the axis; the others
+    are identified themselves — so ``--armature`` answers instead of being refused."""
+    robot = ofsmc.load_robot(name, params="base", armature=True)
+    amp, off = default_amplitude_offset(robot)
+    ref = SumOfSines(robot.nv, amplitude=amp, offset=off, frequency=0.25)
+    t = np.arange(12000) * 1e-3
+    Q, V, A = ref.sample(t)
+    ia = np.linspace(0.02, 0.2, robot.nv)
+    T = np.array([pin.rnea(robot.model, robot.data, robot.configuration(Q[k]), V[k], A[k])
+                  + ia * A[k] for k in range(t.size)])
+    header = ",".join(["t", *(f"q_{j}" for j in robot.joint_names),
+                       *(f"tau_{j}" for j in robot.joint_names)])
+    path = tmp_path / "a.csv"
+    np.savetxt(path, np.column_stack([t, Q, T]), delimiter=",", fmt="%.17g", header=header,
+               comments="")
+    ident = identify([path], robot, cutoff=30.0, held=False)
+    regrouped = [j for j in robot.joint_names if f"{j}.Ia" not in ident.names]
+    assert robot.joint_names[0] in regrouped  # the first joint's armature is in its Izz+
+    for j, value in zip(robot.joint_names, ia, strict=True):
+        if j not in regrouped:
+            assert ident.theta[ident.names.index(f"{j}.Ia")] == pytest.approx(value, rel=1e-4)
+    assert ident.heldout_rms is not None and ident.heldout_rms.max() < 1e-4 * np.abs(T).max()
+
+
+def test_held_out_validation_is_the_default_and_reported(noisy_runs) -> None:
+    robot = ofsmc.load_robot("ur5", params="base")
+    ident = identify([noisy_runs[0]], robot)
+    assert ident.heldout.startswith("the last 20%") and ident.heldout_samples > 100
+    assert ident.heldout_rms.shape == (robot.nv,)
+    none = identify([noisy_runs[0]], robot, holdout=0.0)
+    assert none.heldout_rms is None and none.samples > ident.samples
+    other = identify([noisy_runs[0]], robot, validate=[noisy_runs[1]])
+    assert "held.npz" not in other.heldout and str(noisy_runs[1]) in other.heldout
+    assert other.samples == none.samples
+    # the calibrated σ is wider than the classical one on filtered, decimated rows
+    assert np.median(ident.std / ident.std_classical) > 1.3
+    assert ident.effective_samples < ident.samples
+
+
+def test_iv_converges_and_tests_least_squares(noisy_runs) -> None:
+    from ofsmc.scenarios import closed_loop_instruments
+
+    robot = ofsmc.load_robot("ur5", params="base")
+    ls = identify([noisy_runs[0]], robot)
+    iv = identify([noisy_runs[0]], robot, method="iv", instruments=closed_loop_instruments())
+    assert 1 <= iv.iterations <= 10 and iv.method == "iv"
+    np.testing.assert_allclose(iv.theta_ls, ls.theta)
+    h = iv.hausman
+    assert h["dof"] >= 1 and 0.0 <= h["p_value"] <= 1.0 and "least squares is" in h["verdict"]
+    assert np.median(np.abs(iv.theta - ls.theta) / ls.std) < 3.0
+    with pytest.raises(IdentificationError, match="needs the closed loop"):
+        identify([noisy_runs[0]], robot, method="iv")
+
+
+def test_iv_refuses_a_csv_which_records_no_experiment(tmp_path) -> None:
+    from ofsmc.scenarios import closed_loop_instruments
+
+    robot = ofsmc.load_robot("ur5", params="base")
+    csv = inverse_dynamics_csv(robot, tmp_path / "run.csv")
+    with pytest.raises(IdentificationError, match="records no experiment"):
+        identify([csv], robot, held=False, method="iv", instruments=closed_loop_instruments())
+
+
+def test_the_consistent_solution_survives_a_wrong_prior(noisy_runs) -> None:
+    """A prior with every body's mass halved (the box guess): the solution's bodies are
+    physical, its base parameters fit the data's to within a few σ, and it predicts the
+    other run about as well as from the true prior."""
+    robot = ofsmc.load_robot("ur5", params="base")
+    log = load_log(noisy_runs[1], robot)
+    right = identify([noisy_runs[0]], robot, consistent=True)
+    wrong = identify([noisy_runs[0]], robot, consistent=True, prior="box")
+    assert min(wrong.min_pseudo_inertia_eig) > 0 and wrong.prior.startswith("box")
+    assert wrong.moved["base_misfit_sigma"] < 3.0 and wrong.weights_tried
+    assert wrong.unseen["dimension"] == wrong.unseen["of"] - len(wrong.base_names)
+    rms = {}
+    for label, ident in (("right", right), ("wrong", wrong)):
+        p, m = predict_torque(ident, robot, log)
+        rms[label] = np.sqrt(np.mean((p - m) ** 2))
+    assert rms["wrong"] < 1.2 * rms["right"]
+    masses = wrong.pi[::10] / robot.pi[::10]
+    prior_masses = 0.5
+    assert np.median(np.abs(masses - 1)) < np.median(np.abs(prior_masses - 1))
+
+
+def test_the_cli_takes_the_new_options_and_refuses_what_cannot_apply(noisy_runs, capsys,
+                                                                     tmp_path) -> None:
+    code, out, err = cli(["identify", str(noisy_runs[0]), "--prior", "box"], capsys)
+    assert code == 2
+    assert_one_line_error(err, "--prior shapes the consistent solution only")
+    code, out, err = cli(["identify", str(noisy_runs[0]), "--holdout", "0.3", "--validate",
+                          str(noisy_runs[1])], capsys)
+    assert code == 2
+    assert_one_line_error(err, "both choose the validation data")
+    code, out, err = cli(["identify", str(noisy_runs[0]), "--method", "iv", "--json"], capsys)
+    assert code == 0, err
+    report = json.loads(out)
+    assert report["method"] == "iv" and report["hausman"]["verdict"]
+    assert report["heldout_rms"] and report["bandwidth"] >= 5
+    code, out, err = cli(["identify", str(noisy_runs[0]), "--consistent", "--prior", "box"],
+                         capsys)
+    assert code == 0, err
+    assert "prior: box" in out and "directions: there the prior decides" in out

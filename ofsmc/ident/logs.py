@@ -22,12 +22,26 @@ __all__ = ["MAX_CUTOFF_RATIO", "MAX_NOISE_SHARE", "MIN_EFFECTIVE_PER_PARAMETER",
 
 @dataclass
 class Log:
-    """One logged run: uniform times ``t`` [s], positions ``q`` [rad], torques ``tau`` [N·m]."""
+    """One logged run: uniform times ``t`` [s], positions ``q`` [rad], torques ``tau`` [N·m];
+    a result file's metadata (``meta``: its scenario, which IV re-simulates), ``None`` for a
+    CSV."""
 
     path: str
     t: FloatArray
     q: FloatArray
     tau: FloatArray
+    meta: dict | None = None
+
+    def split(self, fraction: float) -> tuple[Log, Log]:
+        """``(first, last)``: the log cut where its last ``fraction`` of samples begins (the
+        held-out segment of the fit)."""
+        import dataclasses
+
+        k = self.t.size - round(fraction * self.t.size)
+        head = dataclasses.replace(self, t=self.t[:k], q=self.q[:k], tau=self.tau[:k])
+        tail = dataclasses.replace(self, path=f"{self.path} (held-out last {fraction:.0%})",
+                                   t=self.t[k:], q=self.q[k:], tau=self.tau[k:])
+        return head, tail
 
 
 def load_log(path: str | Path, robot) -> Log:
@@ -80,7 +94,7 @@ def load_log(path: str | Path, robot) -> Log:
         for name, arr in (("t", t), ("q_meas", q), ("tau", tau)):
             if not np.isrealobj(arr) or not np.all(np.isfinite(arr)):
                 raise IdentificationError(f"{path}: {name} holds non-finite or complex values")
-        out = Log(str(path), t.astype(float), q.astype(float), tau.astype(float))
+        out = Log(str(path), t.astype(float), q.astype(float), tau.astype(float), res.meta)
     else:
         out = _load_csv(path, robot)
     _check_times(out)

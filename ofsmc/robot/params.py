@@ -182,8 +182,13 @@ def base(
     samples: int = 40,
     seed: int = 0,
     rtol: float = 1e-8,
+    names: tuple[str, ...] | None = None,
 ) -> Parameterization:
     r"""Identifiable combinations by QR with column pivoting of stacked regressors.
+
+    ``pi`` and the sampled regressor's columns may go beyond the bodies' 10 each (identification
+    adds the joint terms' columns, so an armature regroups with its body's inertia about the
+    axis); ``names`` then names every column.
 
     With :math:`W \Pi = Q [R_{11}\; R_{12}]`, the independent columns :math:`\pi_1` carry the
     base parameters :math:`\theta = \pi_1 + R_{11}^{-1}R_{12}\,\pi_2`. The map back is
@@ -212,7 +217,8 @@ def base(
     P = np.zeros((pi.size, rank))
     P[independent, np.arange(rank)] = 1.0
     pi0 = pi - P @ theta_nom
-    all_names = [f"{b}.{p}" for b in body_names for p in PI_NAMES]
+    all_names = list(names) if names is not None else [
+        f"{b}.{p}" for b in body_names for p in PI_NAMES]
     names = tuple(all_names[i] + ("+" if _has_mix(K, j) else "") for j, i in enumerate(independent))
     R = np.zeros((rank, pi.size))
     R[np.arange(rank), independent] = 1.0

@@ -5,6 +5,7 @@ from __future__ import annotations
 from ofsmc.errors import ConfigError
 from ofsmc.scenarios.base import ReferenceSpec, Scenario, build, override, parse_value, run_scenario
 from ofsmc.scenarios.defaults import auto_spec, default_amplitude_offset
+from ofsmc.scenarios.instruments import closed_loop_instruments
 from ofsmc.scenarios.paper import FIGURES, PAPER_NOISE, PAPER_SCENARIOS
 
 __all__ = [
@@ -15,6 +16,7 @@ __all__ = [
     "Scenario",
     "auto_spec",
     "build",
+    "closed_loop_instruments",
     "default_amplitude_offset",
     "default_scenario",
     "get_scenario",

@@ -168,6 +168,41 @@ class Scenario:
 
         return json_plain(dataclasses.asdict(self))
 
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> Scenario:
+        """The scenario :meth:`to_dict` wrote (a result's ``meta["scenario"]``): every nested
+        settings object rebuilt and validated, lists back to tuples.
+
+        Raises:
+            ConfigError: a field this ofsmc does not have, or a value its rule refuses.
+        """
+        return _from_dict(cls, data, "scenario")
+
+
+def _from_dict(cls, data: Any, where: str) -> Any:
+    if not isinstance(data, dict):
+        raise ConfigError(f"{where}: expected a mapping of {cls.__name__}'s fields, got "
+                          f"{type(data).__name__}")
+    hints = typing.get_type_hints(cls)
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - names)
+    if unknown:
+        raise ConfigError(f"{where}: {cls.__name__} has no field {', '.join(unknown)} (a "
+                          "scenario written by another ofsmc version?)")
+    kwargs = {}
+    for name, value in data.items():
+        inner = [t for t in (typing.get_args(hints[name]) or (hints[name],))
+                 if dataclasses.is_dataclass(t)]
+        if isinstance(value, dict) and inner:
+            kwargs[name] = _from_dict(inner[0], value, f"{where}.{name}")
+        else:
+            kwargs[name] = _tuples(value)
+    return cls(**kwargs)
+
+
+def _tuples(value: Any) -> Any:
+    return tuple(_tuples(v) for v in value) if isinstance(value, list) else value
+
 
 def lock_map(items) -> list[str] | dict[str, float]:
     """``("j1", "j2=0.3")`` → the ``lock`` argument of :func:`~ofsmc.load_robot` (a list of names

@@ -1,0 +1,227 @@
+r"""Physically consistent full parameters that survive a wrong prior (Lee, Wensing & Park, TRO
+2020): least squares regularized by the log-det divergence of every body's pseudo-inertia to a
+prior's,
+
+.. math::
+
+    \min_{x} \; \tfrac12 \|W (A x - y)\|^2 / N
+        + λ \Bigl[\sum_b d_ψ(J_b(x) \,\|\, J_b^0)
+        + \tfrac12 \sum_j \bigl((x_j - x_j^0) / s_j\bigr)^2\Bigr]
+
+over the full parameters ``x`` (10 per body, then the joint terms: friction, armature) with
+``d_ψ(J‖J⁰) = tr(J⁰⁻¹ J) − log det J + log det J⁰ − 4`` (:func:`~ofsmc.robot.pseudo_inertia.
+log_det_divergence`) and a Euclidean pull for the joint terms (scale ``s_j``: the prior's value,
+or a floor where it is 0). J is linear in x, ``−log det`` is convex and infinite on the cone's
+boundary: the problem is **strictly convex** for λ > 0 on the open set of physical bodies, so
+damped Newton from the prior (which must be physical) converges to the one minimum, every
+iterate inside the cone. Directions the data do not see (the regressor's null space) take the
+point nearest the prior in the divergence — not the prior itself — and those the data see
+follow the data as λ → 0; the prior need not be right.
+
+The weight λ is chosen on held-out data: the solution for each λ of a grid (warm-started from
+the larger λ) predicts the held-out torques, and the λ of the smallest held-out residual wins.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ofsmc._validation import FloatArray
+from ofsmc.errors import IdentificationError
+
+__all__ = ["WEIGHT_GRID", "Regularized", "choose_weight", "divergences", "solve_regularized"]
+
+#: the weights λ tried (per unit of the data term's mean squared weighted residual)
+WEIGHT_GRID = tuple(10.0 ** k for k in range(2, -9, -1))
+#: joint-term scale where the prior's value is 0: viscous [N·m·s/rad], Coulomb [N·m],
+#: armature [kg·m²]
+JOINT_FLOOR = {"viscous": 0.1, "coulomb": 0.1, "armature": 0.01}
+
+
+def _basis() -> FloatArray:
+    """``E_k = J(e_k)``, the pseudo-inertia of each unit parameter vector: (10, 4, 4)."""
+    from ofsmc.robot.pseudo_inertia import pseudo_inertia
+
+    E = np.zeros((10, 4, 4))
+    for k in range(10):
+        e = np.zeros(10)
+        e[k] = 1.0
+        pseudo_inertia(e, E[k])
+    return E
+
+
+_E = None
+
+
+def _J(x: FloatArray, nb: int) -> FloatArray:
+    global _E
+    if _E is None:
+        _E = _basis()
+    return np.einsum("bk,kij->bij", x[: 10 * nb].reshape(nb, 10), _E)
+
+
+def divergences(x: FloatArray, prior: FloatArray, nb: int) -> FloatArray:
+    """``d_ψ(J_b(x) ‖ J_b(prior))`` per body (``inf`` where x's body is not physical)."""
+    J, J0 = _J(x, nb), _J(prior, nb)
+    out = np.empty(nb)
+    for b in range(nb):
+        try:
+            L = np.linalg.cholesky(J[b])
+            L0 = np.linalg.cholesky(J0[b])
+        except np.linalg.LinAlgError:
+            out[b] = math.inf
+            continue
+        X = np.linalg.solve(L0, L)
+        out[b] = (2 * np.sum(np.log(np.diag(L0))) - 2 * np.sum(np.log(np.diag(L)))
+                  + float(np.sum(X * X)) - 4.0)
+    return out
+
+
+@dataclass
+class Regularized:
+    """One regularized solution: ``x`` (full parameters and joint terms), the weight, its
+    objective's parts and the Newton iterations it took."""
+
+    x: FloatArray
+    weight: float
+    data: float
+    divergence: float
+    iterations: int
+    converged: bool = True
+
+
+def _regularizer(x, prior, nb, inv0, s):
+    """``(value, gradient, Hessian)`` of the bracket: Σ d_ψ + ½ Σ ((x_j − x⁰_j)/s_j)²;
+    ``None`` when a body of x is not physical."""
+    E = _E
+    n = x.size
+    J = _J(x, nb)
+    g = np.zeros(n)
+    Hs = np.zeros((n, n))
+    val = 0.0
+    for b in range(nb):
+        try:
+            L = np.linalg.cholesky(J[b])
+        except np.linalg.LinAlgError:
+            return None
+        Ji = np.linalg.inv(J[b])
+        val += float(np.sum(inv0[b] * J[b])) - 2 * float(np.sum(np.log(np.diag(L))))
+        sl = slice(10 * b, 10 * b + 10)
+        g[sl] = np.einsum("ij,kji->k", inv0[b] - Ji, E)
+        JE = np.einsum("ij,kjl->kil", Ji, E)  # J⁻¹ E_k
+        Hs[sl, sl] = np.einsum("kij,lji->kl", JE, JE)
+    d = (x[10 * nb:] - prior[10 * nb:]) / s
+    val += 0.5 * float(d @ d)
+    g[10 * nb:] = d / s
+    Hs[10 * nb:, 10 * nb:] = np.diag(1.0 / (s * s))
+    return val, g, Hs
+
+
+def solve_regularized(H: FloatArray, b: FloatArray, c: float, prior: FloatArray, nb: int,
+                      weight: float, start: FloatArray | None = None, scale=None,
+                      max_iter: int = 200) -> Regularized:
+    """The minimum of ``½ xᵀHx − bᵀx + c/2 + λ·regularizer`` (module description) by damped
+    Newton from ``start`` (default: the prior; it must be physical), every step inside the
+    cone (a backtracking line search that keeps every J ≻ 0 and decreases the objective).
+
+    Raises:
+        IdentificationError: the prior is not physical.
+    """
+    global _E
+    if _E is None:
+        _E = _basis()
+    J0 = _J(prior, nb)
+    try:
+        for j in J0:
+            np.linalg.cholesky(j)
+        inv0 = np.linalg.inv(J0)
+    except np.linalg.LinAlgError:
+        bad = [k for k in range(nb) if np.linalg.eigvalsh(J0[k])[0] <= 0]
+        raise IdentificationError(
+            f"the prior's bodies {bad} are not physical (pseudo-inertia not positive "
+            "definite): a log-det prior must be a physical body") from None
+    s = np.ones(prior.size - 10 * nb) if scale is None else np.asarray(scale, dtype=float)
+    x = np.array(prior if start is None else start, dtype=float)
+    if start is None:
+        # a small weight makes the divergence a weak barrier beside a data term that may want
+        # a non-physical body, and damped Newton then crawls along the cone's boundary (its
+        # steps scale with the weight): follow the central path from a weight as large as the
+        # data term at the prior, down by 10× per stage, each solution starting the next
+        lam = max(weight, 0.5 * float(x @ H @ x) - float(b @ x) + 0.5 * c, 1.0)
+        while lam > 10.0 * weight:
+            lam /= 10.0
+            x = solve_regularized(H, b, c, prior, nb, lam, start=x, scale=scale,
+                                  max_iter=max_iter).x
+
+    def objective(z):
+        reg = _regularizer(z, prior, nb, inv0, s)
+        if reg is None:
+            return math.inf, None
+        data = 0.5 * float(z @ H @ z) - float(b @ z) + 0.5 * c
+        return data + weight * reg[0], (data, reg)
+
+    f, parts = objective(x)
+    if parts is None:
+        x = np.array(prior, dtype=float)
+        f, parts = objective(x)
+    it, converged = 0, False
+    for it in range(1, max_iter + 1):  # noqa: B007
+        _, (_, rg, rH) = parts
+        g = H @ x - b + weight * rg
+        K = H + weight * rH
+        dsc = 1.0 / np.sqrt(np.maximum(np.diag(K), 1e-300))
+        try:
+            step = -dsc * np.linalg.solve(K * np.outer(dsc, dsc), g * dsc)
+        except np.linalg.LinAlgError:
+            step = -dsc * np.linalg.lstsq(K * np.outer(dsc, dsc), g * dsc, rcond=None)[0]
+        decrement = -float(g @ step)
+        if decrement <= 1e-14 * max(1.0, abs(f)):
+            converged = True
+            break
+        t = 1.0
+        while t > 1e-12:
+            f_new, parts_new = objective(x + t * step)
+            if parts_new is not None and f_new <= f - 0.25 * t * decrement:
+                break
+            t *= 0.5
+        else:  # no step improves f in floating point: converged if the decrement is tiny
+            converged = decrement <= 1e-9 * max(1.0, abs(f))
+            break
+        x, f, parts = x + t * step, f_new, parts_new
+    return Regularized(x, weight, parts[0], float(np.sum(divergences(x, prior, nb))), it,
+                       converged)
+
+
+def choose_weight(H, b, c, prior, nb, held, scale=None, grid=WEIGHT_GRID, block: int = 10
+                  ) -> tuple[Regularized, list[tuple[float, float]]]:
+    """The solution of the largest weight (of ``grid``, each solution warm-started from the
+    larger weight's) whose held-out loss is within one standard error of the smallest — the
+    "one-standard-error rule" (Hastie, Tibshirani & Friedman): a weight the held-out data
+    cannot tell from the best keeps more of the prior, where the data see least.
+
+    ``held(x)`` gives the held-out loss per sample (the weighted squared residual summed over
+    the joints); the standard error of the difference of two weights' losses comes from the
+    means of consecutive ``block``-sample blocks (the samples are correlated over about a
+    block). Returns the solution and every ``(weight, held-out RMS)`` tried."""
+    runs, start = [], None
+    for lam in sorted(grid, reverse=True):
+        sol = solve_regularized(H, b, c, prior, nb, lam, start=start, scale=scale)
+        start = sol.x
+        runs.append((lam, sol, np.asarray(held(sol.x), dtype=float)))
+    best = min(runs, key=lambda r: float(np.mean(r[2])))[2]
+    chosen = runs[-1][1]
+    for _, sol, loss in runs:  # from the largest weight
+        d = loss - best
+        n = d.size // block
+        if n >= 2:
+            means = d[: n * block].reshape(n, block).mean(axis=1)
+            se = float(np.std(means, ddof=1) / math.sqrt(n))
+        else:
+            se = 0.0
+        if float(np.mean(d)) <= se:
+            chosen = sol
+            break
+    return chosen, [(lam, float(np.sqrt(np.mean(loss)))) for lam, _, loss in runs]
