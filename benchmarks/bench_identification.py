@@ -134,6 +134,7 @@ def one_seed(robot_name: str, seed: int, sigma_tau: np.ndarray) -> dict:
             out[f"{label}_effective"] = ident.effective_samples
         out["hausman"] = iv.hausman if iv else None
         out["iv_iterations"] = iv.iterations if iv else None
+        out["iv_moves"] = iv.iv_moves if iv else None
         out["samples"] = ls.samples
         mass = cons.pi[::10]
         out["mass_error"] = (np.abs(mass - full.pi[::10]) / full.pi[::10]).tolist()

@@ -685,7 +685,10 @@ def cmd_identify(args: argparse.Namespace) -> int:
           f"sandwich over {ident.bandwidth} lags); the position noise reaching q̈ explains at "
           f"most {max(ident.noise_share, default=0.0):.1%} of a joint's torque")
     if ident.hausman:
-        print(f"IV: {ident.iterations} iterations; {ident.hausman['verdict']}")
+        last = ident.iv_moves[-1] if ident.iv_moves else 0.0
+        print(f"IV: {ident.iterations} iterations ("
+              + ("converged" if ident.iv_converged else "not converged")
+              + f": the last moved a parameter by {last:.2g} σ); {ident.hausman['verdict']}")
     if ident.consistent:
         moved = ident.moved or {}
         print(f"prior: {ident.prior}; divergence weight {ident.weight:.3g}"

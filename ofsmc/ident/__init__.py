@@ -14,15 +14,20 @@ least-squares problem.
    torque is first moved half a sample back (the mean of neighbours: a held torque lags by
    dt/2); the filter's edge transients are cut and the samples decimated to ~10× the cutoff.
 3. **Base parameters** (``params="base"``): weighted least squares, weights 1/σ_j per joint from
-   a first ordinary solution's residuals; the report gives the stacked regressor's condition
-   number, the residual RMS per joint, each parameter's standard deviation
-   ``σ_k = sqrt((AᵀA)⁻¹)_kk`` of the weighted problem, and which bodies the unconstrained
-   ``full`` solution (minimum-norm change from the URDF's values) leaves non-physical.
-4. **Physically consistent full parameters** (``consistent=True``): every body's pseudo-inertia
-   is ``J = L Lᵀ`` with L lower-triangular and ``exp`` on its diagonal (a log-Cholesky map in
-   the manner of Rucker & Wensing 2022: any 10 numbers give a positive definite J), solved by
-   ``scipy.optimize.least_squares`` from the URDF's values, with a small pull (1e-3 of the
-   data's weight) towards them for the directions the data cannot see.
+   a first ordinary solution's residuals, over the base parameters of the bodies *and* the joint
+   terms together (an armature regroups with its body's inertia about the axis). Rows of a joint
+   slower than ``min_speed`` (where Coulomb friction is identified) and rows the rigid-body model
+   cannot explain (6 robust σ) are left out. σ is the HAC sandwich
+   (:mod:`ofsmc.ident.uncertainty`), not the classical σ̂²(AᵀA)⁻¹ that treats filtered, decimated
+   rows as independent. ``method="iv"`` iterates IDIM-IV with instruments from the closed loop
+   simulated with the estimate and reports the Durbin–Wu–Hausman test against least squares.
+4. **Physically consistent full parameters** (``consistent=True``): the base estimate and its
+   covariance as the data term, regularized by the log-det divergence of every body's
+   pseudo-inertia to a prior (URDF, box guess or a parameters file), its weight chosen on the
+   held-out data (:mod:`ofsmc.ident.consistent`): physical by construction, and a wrong prior
+   decides only what the data cannot see.
+5. **Held-out validation** by default: the last 20 % of each log (or ``validate`` files) is kept
+   out of the fit; its residual is reported beside the training one.
 """
 
 from __future__ import annotations
@@ -41,7 +46,8 @@ from ofsmc.ident.logs import (
     load_log,
     noise_share,
 )
-from ofsmc.ident.solve import Identification, identify, predict_torque
+from ofsmc.ident.solve import METHODS, Identification, identify, predict_torque
+from ofsmc.ident.uncertainty import Hausman, hausman_test
 from ofsmc.ident.urdf import write_urdf
 from ofsmc.robot.params_file import (
     PARAMETERS_VERSION,
@@ -50,9 +56,10 @@ from ofsmc.robot.params_file import (
     read_parameters,
 )
 
-__all__ = ["MAX_CUTOFF_RATIO", "MAX_NOISE_SHARE", "MIN_EFFECTIVE_PER_PARAMETER",
-           "OUTLIER_SIGMAS", "PARAMETERS_VERSION", "Excitation", "Identification",
+__all__ = ["MAX_CUTOFF_RATIO", "MAX_NOISE_SHARE", "METHODS", "MIN_EFFECTIVE_PER_PARAMETER",
+           "OUTLIER_SIGMAS", "PARAMETERS_VERSION", "Excitation", "Hausman", "Identification",
            "IdentificationError", "Log", "check_outliers", "effective_samples",
-           "excitation_trajectory", "filtered", "identify", "load_log", "noise_share",
+           "excitation_trajectory", "filtered", "hausman_test", "identify", "load_log",
+           "noise_share",
            "parameters_pi", "parameters_theta", "predict_torque", "read_parameters",
            "write_urdf"]

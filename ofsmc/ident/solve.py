@@ -36,8 +36,10 @@ __all__ = ["DEFAULT_HOLDOUT", "METHODS", "Identification", "Instruments", "ident
 
 #: the held-out share of each log by default (its last samples)
 DEFAULT_HOLDOUT = 0.2
-#: IV stops when no parameter moves by more than this many of its σ (or after the limit)
-IV_TOLERANCE = 1e-3
+#: IV stops when no parameter moves by more than this share of its σ (or after the limit:
+#: the instruments of a sliding-mode loop are re-simulated each time, and the estimate then
+#: wanders by a few tenths of σ from one iteration to the next, which the report shows)
+IV_TOLERANCE = 0.1
 IV_MAX_ITERATIONS = 10
 #: rows slower than this [rad/s] are left out where Coulomb friction is identified
 DEFAULT_MIN_SPEED = 0.05
@@ -95,6 +97,8 @@ class Identification:
     moved: dict | None = None
     unseen: dict | None = None
     unexplained: float = 0.0
+    iv_moves: list[float] = field(default_factory=list)
+    iv_converged: bool | None = None
 
     def to_dict(self) -> dict[str, Any]:
         from ofsmc._json import json_plain
@@ -118,7 +122,8 @@ class Identification:
             "base_names": self.base_names, "base_theta": arr(self.base_theta),
             "base_std": arr(self.base_std), "prior": self.prior, "weight": self.weight,
             "weights_tried": self.weights_tried, "moved": self.moved, "unseen": self.unseen,
-            "unexplained": self.unexplained,
+            "unexplained": self.unexplained, "iv_moves": self.iv_moves,
+            "iv_converged": self.iv_converged,
             "kinematics": self.kinematics, "nonphysical_bodies": self.nonphysical_bodies,
             "min_pseudo_inertia_eig": self.min_pseudo_inertia_eig})
 
@@ -319,13 +324,14 @@ def identify(files, robot, *, params: str = "base", consistent: bool = False,
     ident_extra: dict[str, Any] = {}
     if method == "iv":
         x_ls, cov_ls = x, cov
-        x, cov, std_classical, L, iterations = _iv(
+        x, cov, std_classical, L, iterations, moves = _iv(
             x_ls, cov_ls, A, tau, w2, P, pbase, full_robot, logs, train_logs, validate,
             holdout, cutoff, held, instruments)
         out_std = np.sqrt(np.diag(cov))
         test = hausman_test(x, cov, x_ls, cov_ls)
         ident_extra = {"theta_ls": x_ls, "std_ls": np.sqrt(np.diag(cov_ls)),
-                       "iterations": iterations, "hausman": test.as_dict()}
+                       "iterations": iterations, "hausman": test.as_dict(),
+                       "iv_moves": moves, "iv_converged": moves[-1] < IV_TOLERANCE}
     rms = np.sqrt(np.sum((((A @ x - tau) * mask).reshape(-1, nv)) ** 2, axis=0)
                   / np.maximum(kept_rows, 1))
     # ---- which bodies the unconstrained full solution leaves non-physical
@@ -412,15 +418,18 @@ def _iv(x, cov, A, tau, w2, P, pbase, full_robot, logs, train_logs, validate, ho
     prior = np.asarray(full_robot.theta, dtype=float)
     nb = full_robot.pi.size // 10
     R = pbase.regroup
+    phys, moves = None, []
     for it in range(1, IV_MAX_ITERATIONS + 1):  # noqa: B007
         # the plant of the instruments: a physical arm with the current estimate's torques
         # (the representative nearest the URDF can have a mass matrix that is not positive
         # definite, and its closed loop then diverges): the log-det-regularized solution
-        # around the estimate with its covariance, a small weight
+        # around the estimate with its covariance, a small weight (warm-started from the
+        # last iteration's)
         Si = np.linalg.inv(cov)
         Si = 0.5 * (Si + Si.T)
         H = R.T @ Si @ R
-        phys = solve_regularized(H, R.T @ Si @ x, float(x @ Si @ x), prior, nb, 1e-2).x
+        phys = solve_regularized(H, R.T @ Si @ x, float(x @ Si @ x), prior, nb, 1e-2,
+                                 start=phys).x
         plant = full_robot.with_theta(phys, check=False)
         sims = [instruments(lg, plant) for lg in logs]
         if not validate and holdout > 0:
@@ -436,10 +445,11 @@ def _iv(x, cov, A, tau, w2, P, pbase, full_robot, logs, train_logs, validate, ho
         x_new = np.linalg.solve(B, (Z * w2[:, None]).T @ tau)
         cov, classical, L = _covariance(Z, A, tau, x_new, w2, nv, sizes, floor)
         moved = float(np.max(np.abs(x_new - x) / np.maximum(np.sqrt(np.diag(cov)), 1e-300)))
+        moves.append(moved)
         x = x_new
         if moved < IV_TOLERANCE:
             break
-    return x, cov, classical, L, it
+    return x, cov, classical, L, it, moves
 
 
 def _prior(prior, full_robot, robot) -> tuple[FloatArray, str]:
