@@ -70,8 +70,10 @@ def assert_one_line_error(err: str, pattern: str) -> None:
     assert re.search(pattern, lines[0]), lines[0]
 
 
-def inverse_dynamics_csv(robot, path: Path, seconds: float = 20.0, reference=None) -> Path:
-    """Noise-free data: q along a smooth reference, τ = RNEA(q, q̇, q̈) at the samples."""
+def inverse_dynamics_csv(robot, path: Path, seconds: float = 20.0, reference=None,
+                         joint_torque=None) -> Path:
+    """Noise-free data: q along a smooth reference, τ = RNEA(q, q̇, q̈) at the samples (plus
+    ``joint_torque(q̇, q̈)`` per sample: friction, armature)."""
     import pinocchio as pin
 
     from ofsmc.reference import SumOfSines
@@ -82,6 +84,7 @@ def inverse_dynamics_csv(robot, path: Path, seconds: float = 20.0, reference=Non
     t = np.arange(round(seconds / 1e-3)) * 1e-3
     Q, V, A = ref.sample(t)
     T = np.array([pin.rnea(robot.model, robot.data, robot.configuration(Q[k]), V[k], A[k])
+                  + (0.0 if joint_torque is None else joint_torque(V[k], A[k]))
                   for k in range(t.size)])
     header = ",".join(["t", *(f"q_{j}" for j in robot.joint_names),
                        *(f"tau_{j}" for j in robot.joint_names)])

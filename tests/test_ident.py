@@ -185,18 +185,8 @@ def test_theta_hat_takes_the_identified_friction_and_the_run_options(tmp_path, c
     friction (not the URDF's), and a --set theta_hat_factor beside it is refused."""
 
     robot = ofsmc.load_robot("two_link_planar", params="base", friction=True)
-    amp, off = default_amplitude_offset(robot)
-    ref = SumOfSines(robot.nv, amplitude=amp, offset=off, frequency=0.25)
-    t = np.arange(20000) * 1e-3
-    Q, V, A = ref.sample(t)
     fv = np.array([0.7, 1.3])
-    T = np.array([pin.rnea(robot.model, robot.data, robot.configuration(Q[k]), V[k], A[k])
-                  + fv * V[k] for k in range(t.size)])
-    header = ",".join(["t", *(f"q_{j}" for j in robot.joint_names),
-                       *(f"tau_{j}" for j in robot.joint_names)])
-    csv = tmp_path / "f.csv"
-    np.savetxt(csv, np.column_stack([t, Q, T]), delimiter=",", fmt="%.17g", header=header,
-               comments="")
+    csv = inverse_dynamics_csv(robot, tmp_path / "f.csv", joint_torque=lambda v, a: fv * v)
     params = tmp_path / "p.json"
     code, _, err = cli(["identify", str(csv), "--robot", "two_link_planar", "--friction",
                         "--sampled-torque", "--cutoff", "30", "--out", str(params)], capsys)
@@ -254,25 +244,16 @@ def test_armature_regroups_and_is_identified_on_every_arm(name, tmp_path) -> Non
     first joint) is one base parameter with the body's inertia about the axis; the others
     are identified themselves — so ``--armature`` answers instead of being refused."""
     robot = ofsmc.load_robot(name, params="base", armature=True)
-    amp, off = default_amplitude_offset(robot)
-    ref = SumOfSines(robot.nv, amplitude=amp, offset=off, frequency=0.25)
-    t = np.arange(12000) * 1e-3
-    Q, V, A = ref.sample(t)
     ia = np.linspace(0.02, 0.2, robot.nv)
-    T = np.array([pin.rnea(robot.model, robot.data, robot.configuration(Q[k]), V[k], A[k])
-                  + ia * A[k] for k in range(t.size)])
-    header = ",".join(["t", *(f"q_{j}" for j in robot.joint_names),
-                       *(f"tau_{j}" for j in robot.joint_names)])
-    path = tmp_path / "a.csv"
-    np.savetxt(path, np.column_stack([t, Q, T]), delimiter=",", fmt="%.17g", header=header,
-               comments="")
+    path = inverse_dynamics_csv(robot, tmp_path / "a.csv", seconds=12.0,
+                                joint_torque=lambda v, a: ia * a)
     ident = identify([path], robot, cutoff=30.0, held=False)
     regrouped = [j for j in robot.joint_names if f"{j}.Ia" not in ident.names]
     assert robot.joint_names[0] in regrouped  # the first joint's armature is in its Izz+
     for j, value in zip(robot.joint_names, ia, strict=True):
         if j not in regrouped:
             assert ident.theta[ident.names.index(f"{j}.Ia")] == pytest.approx(value, rel=1e-4)
-    assert ident.heldout_rms is not None and ident.heldout_rms.max() < 1e-4 * np.abs(T).max()
+    assert ident.heldout_rms is not None and ident.heldout_rms.max() < 1e-3
 
 
 def test_held_out_validation_is_the_default_and_reported(noisy_runs) -> None:
