@@ -196,13 +196,16 @@ def solve_regularized(H: FloatArray, b: FloatArray, c: float, prior: FloatArray,
     if _regularizer(x, prior, nb, inv0, s) is None:
         x = np.array(prior, dtype=float)
     f = data_term(x) + weight * _value(x, prior, nb, inv0, s)
+    # f is a small difference of large terms (c is the data's θ̂ᵀΣ⁻¹θ̂): its rounding, and the
+    # smallest Newton decrement there is, scale with them
+    fscale = max(1.0, abs(f), 0.5 * abs(c))
     it, converged = 0, False
     for it in range(1, max_iter + 1):  # noqa: B007
         _, rg, rH = _regularizer(x, prior, nb, inv0, s)
         g = H @ x - b + weight * rg
         step = _newton_step(H, rH, weight, g)
         decrement = -float(g @ step)
-        if decrement <= 1e-14 * max(1.0, abs(f)):
+        if decrement <= 1e-13 * fscale:
             converged = True
             break
         t = min(1.0, 0.99 * _max_step(x, step, nb))  # stay inside the cone
@@ -213,7 +216,7 @@ def solve_regularized(H: FloatArray, b: FloatArray, c: float, prior: FloatArray,
                 break
             t *= 0.5
         else:  # no step improves f in floating point: converged if the decrement is tiny
-            converged = decrement <= 1e-9 * max(1.0, abs(f))
+            converged = decrement <= 1e-9 * fscale
             break
         x, f = z, f_new
     return Regularized(x, weight, data_term(x), float(np.sum(divergences(x, prior, nb))),
