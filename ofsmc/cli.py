@@ -678,6 +678,9 @@ def cmd_identify(args: argparse.Namespace) -> int:
               "samples): " + "  ".join(f"{x:.3g}" for x in ident.heldout_rms))
     else:
         print("no held-out data (--holdout 0): the residual above is on the fit's own data")
+    if ident.bursts:
+        print(f"{ident.bursts:.1%} of the samples were left out: their torque carried more than "
+              "10× its usual content above the cutoff (a burst the low-pass cannot follow)")
     if ident.unexplained:
         print(f"{ident.unexplained:.1%} of the rows were left out: the rigid-body model did not "
               "explain them (residual beyond 6 robust σ)")

@@ -16,8 +16,9 @@ from ofsmc.robot.params_file import (
     check_kinematics,
 )
 
-__all__ = ["MAX_CUTOFF_RATIO", "MAX_NOISE_SHARE", "MIN_EFFECTIVE_PER_PARAMETER", "OUTLIER_SIGMAS",
-           "Log", "check_outliers", "effective_samples", "filtered", "load_log", "noise_share"]
+__all__ = ["MAX_CUTOFF_RATIO", "MAX_HIGH_FREQUENCY", "MAX_NOISE_SHARE",
+           "MIN_EFFECTIVE_PER_PARAMETER", "OUTLIER_SIGMAS", "Log", "check_outliers",
+           "effective_samples", "filtered", "high_frequency", "load_log", "noise_share"]
 
 
 @dataclass
@@ -245,6 +246,32 @@ def filtered(log: Log, cutoff: float, held: bool = True
     v, acc = _derivatives(q, dt)
     keep = _kept(t.size, fs, cutoff)
     return q[keep], v[keep], acc[keep], tau[keep]
+
+
+def high_frequency(log: Log, cutoff: float) -> FloatArray:
+    """Per kept sample, the largest over the joints of the raw torque's content above the
+    cutoff (``|τ − low-pass τ|``, its RMS over a cutoff period around the sample) in units of
+    that joint's median level. A burst of chattering or a sample-rate oscillation of the loop
+    puts energy where the low-pass cannot follow it, and the regressor of the filtered
+    signals no longer equals the filtered torque (the dynamics are nonlinear in q and q̇): those
+    samples are left out of the fit (:data:`MAX_HIGH_FREQUENCY`)."""
+    import scipy.ndimage
+    import scipy.signal
+
+    dt, b, a = _design(log, cutoff)
+    fs = 1.0 / dt
+    hf = log.tau - scipy.signal.filtfilt(b, a, log.tau, axis=0)
+    width = max(3, int(fs / cutoff))
+    rms = np.sqrt(scipy.ndimage.uniform_filter1d(hf * hf, width, axis=0, mode="nearest"))
+    level = np.median(rms, axis=0)
+    floor = 1e-9 * (np.abs(log.tau).max(axis=0) + 1e-300)
+    ratio = rms / np.maximum(level, floor)
+    return ratio[_kept(log.t.size, fs, cutoff)].max(axis=1)
+
+
+#: samples whose raw torque carries more than this many times its median content above the
+#: cutoff are left out of the fit (a burst the low-pass cannot follow)
+MAX_HIGH_FREQUENCY = 10.0
 
 
 def _kept(n: int, fs: float, cutoff: float) -> slice:

@@ -16,6 +16,7 @@ import numpy as np
 from ofsmc._validation import FloatArray
 from ofsmc.errors import IdentificationError
 from ofsmc.ident.logs import (
+    MAX_HIGH_FREQUENCY,
     MAX_NOISE_SHARE,
     MIN_EFFECTIVE_PER_PARAMETER,
     Log,
@@ -24,6 +25,7 @@ from ofsmc.ident.logs import (
     check_outliers,
     effective_samples,
     filtered,
+    high_frequency,
     load_log,
     noise_share,
 )
@@ -97,6 +99,7 @@ class Identification:
     moved: dict | None = None
     unseen: dict | None = None
     unexplained: float = 0.0
+    bursts: float = 0.0
     iv_moves: list[float] = field(default_factory=list)
     iv_converged: bool | None = None
 
@@ -122,7 +125,8 @@ class Identification:
             "base_names": self.base_names, "base_theta": arr(self.base_theta),
             "base_std": arr(self.base_std), "prior": self.prior, "weight": self.weight,
             "weights_tried": self.weights_tried, "moved": self.moved, "unseen": self.unseen,
-            "unexplained": self.unexplained, "iv_moves": self.iv_moves,
+            "unexplained": self.unexplained, "bursts": self.bursts,
+            "iv_moves": self.iv_moves,
             "iv_converged": self.iv_converged,
             "kinematics": self.kinematics, "nonphysical_bodies": self.nonphysical_bodies,
             "min_pseudo_inertia_eig": self.min_pseudo_inertia_eig})
@@ -282,6 +286,10 @@ def identify(files, robot, *, params: str = "base", consistent: bool = False,
     if not (isinstance(min_speed, int | float) and 0 <= min_speed < math.inf):
         raise IdentificationError(f"min_speed={min_speed!r}: expected a speed ≥ 0 [rad/s]")
     mask = (speed >= min_speed).astype(float)
+    # samples in a burst the low-pass cannot follow (high_frequency) carry no weight either
+    burst = np.concatenate([high_frequency(lg, cutoff) for lg in train_logs]) \
+        > MAX_HIGH_FREQUENCY
+    mask *= np.repeat(~burst, nv)
     kept_rows = mask.reshape(-1, nv).sum(axis=0)
     if np.any(kept_rows < 0.1 * (rows // nv)):
         j = int(np.argmin(kept_rows))
@@ -311,6 +319,7 @@ def identify(files, robot, *, params: str = "base", consistent: bool = False,
         w_joint = 1.0 / sig
         w = np.tile(w_joint, rows // nv) * mask
     unexplained = float(np.sum(speed_mask * (1 - mask)) / max(1.0, float(np.sum(speed_mask))))
+    bursts = float(np.mean(burst))
     w2 = w * w
     out_std = cov = std_classical = None
     L = 0
@@ -345,7 +354,8 @@ def identify(files, robot, *, params: str = "base", consistent: bool = False,
                          kinematics=robot.kinematic_signature(), noise_share=shares.tolist(),
                          effective_samples=float(rows // nv / inflation) if inflation
                          else float(n_eff), method=method, std_classical=std_classical,
-                         bandwidth=L, heldout=where, unexplained=unexplained, **ident_extra)
+                         bandwidth=L, heldout=where, unexplained=unexplained, bursts=bursts,
+                         **ident_extra)
     if params == "full" and not consistent:
         out.pi = pi_free
     elif not consistent:  # a representative (physical or not) that gives the same torques
@@ -356,7 +366,9 @@ def identify(files, robot, *, params: str = "base", consistent: bool = False,
         out.heldout_samples = th.size // nv
     if consistent:
         x0, label = _prior(prior, full_robot, robot)
-        mask_h = None if Yh is None else (speed_h >= min_speed).astype(float)
+        mask_h = None if Yh is None else (speed_h >= min_speed).astype(float) * np.repeat(
+            np.concatenate([high_frequency(lg, cutoff) for lg in held_logs])
+            <= MAX_HIGH_FREQUENCY, nv)
         _consistent(out, x, cov, Rb, x0, nb, Yh, th, mask_h, w_joint, weight, terms, nv, L)
         out.prior = label
         out.base_names, out.base_theta, out.base_std = list(base_names), x, out_std
