@@ -275,3 +275,34 @@ def test_identify_cli_resolves_the_robot_the_run_was_made_with(tmp_path, capsys,
     code, _, err = cli(["identify", str(made / "r.npz")], capsys)
     assert code == 2
     assert_one_line_error(err, "moves unlike")
+
+
+def test_a_burst_the_low_pass_cannot_follow_is_left_out_and_counted(robot, clean, tmp_path):
+    """Half a second of a sample-rate oscillation in the torque (a loop near instability):
+    those samples are flagged by their content above the cutoff, left out of the fit and
+    counted; the clean log has none, and the answer stays the truth's."""
+    from ofsmc.ident import high_frequency, load_log
+
+    header, data = _rows(clean)
+    log = load_log(clean, robot)
+    assert np.mean(high_frequency(log, 10.0) > 10.0) == 0.0
+    t = data[:, 0]
+    burst = (t > 8.0) & (t < 8.5)
+    n = robot.nv
+    data[burst, 1 + n:] += 5.0 * np.where(np.arange(burst.sum()) % 2, 1.0, -1.0)[:, None]
+    path = _write(tmp_path / "burst.csv", header, data)
+    flagged = high_frequency(load_log(path, robot), 10.0) > 10.0
+    assert 0.02 < flagged.mean() < 0.1
+    ident = identify([path], robot, held=False)
+    assert 0.02 < ident.bursts < 0.1
+    ref = identify([clean], robot, held=False)
+    np.testing.assert_allclose(ident.theta, ref.theta, atol=1e-3 * np.abs(ref.theta).max())
+
+
+def test_a_log_splits_into_fit_and_held_out_parts(robot, clean):
+    from ofsmc.ident import load_log
+
+    log = load_log(clean, robot)
+    head, tail = log.split(0.2)
+    assert head.t.size + tail.t.size == log.t.size and tail.t[0] > head.t[-1]
+    assert abs(tail.t.size - 0.2 * log.t.size) <= 1 and "held-out" in tail.path

@@ -36,6 +36,7 @@ from ofsmc.errors import IdentificationError
 from ofsmc.ident.excitation import Excitation, excitation_trajectory
 from ofsmc.ident.logs import (
     MAX_CUTOFF_RATIO,
+    MAX_HIGH_FREQUENCY,
     MAX_NOISE_SHARE,
     MIN_EFFECTIVE_PER_PARAMETER,
     OUTLIER_SIGMAS,
@@ -43,6 +44,7 @@ from ofsmc.ident.logs import (
     check_outliers,
     effective_samples,
     filtered,
+    high_frequency,
     load_log,
     noise_share,
 )
@@ -56,10 +58,9 @@ from ofsmc.robot.params_file import (
     read_parameters,
 )
 
-__all__ = ["MAX_CUTOFF_RATIO", "MAX_NOISE_SHARE", "METHODS", "MIN_EFFECTIVE_PER_PARAMETER",
-           "OUTLIER_SIGMAS", "PARAMETERS_VERSION", "Excitation", "Hausman", "Identification",
-           "IdentificationError", "Log", "check_outliers", "effective_samples",
-           "excitation_trajectory", "filtered", "hausman_test", "identify", "load_log",
-           "noise_share",
-           "parameters_pi", "parameters_theta", "predict_torque", "read_parameters",
-           "write_urdf"]
+__all__ = ["MAX_CUTOFF_RATIO", "MAX_HIGH_FREQUENCY", "MAX_NOISE_SHARE", "METHODS",
+           "MIN_EFFECTIVE_PER_PARAMETER", "OUTLIER_SIGMAS", "PARAMETERS_VERSION", "Excitation",
+           "Hausman", "Identification", "IdentificationError", "Log", "check_outliers",
+           "effective_samples", "excitation_trajectory", "filtered", "hausman_test",
+           "high_frequency", "identify", "load_log", "noise_share", "parameters_pi",
+           "parameters_theta", "predict_torque", "read_parameters", "write_urdf"]

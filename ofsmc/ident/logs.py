@@ -251,10 +251,11 @@ def filtered(log: Log, cutoff: float, held: bool = True
 def high_frequency(log: Log, cutoff: float) -> FloatArray:
     """Per kept sample, the largest over the joints of the raw torque's content above the
     cutoff (``|τ − low-pass τ|``, its RMS over a cutoff period around the sample) in units of
-    that joint's median level. A burst of chattering or a sample-rate oscillation of the loop
-    puts energy where the low-pass cannot follow it, and the regressor of the filtered
-    signals no longer equals the filtered torque (the dynamics are nonlinear in q and q̇): those
-    samples are left out of the fit (:data:`MAX_HIGH_FREQUENCY`)."""
+    that joint's median level (at least 0.1 % of its RMS torque). A burst of chattering or a
+    sample-rate oscillation of the loop puts energy where the low-pass cannot follow it, and
+    the regressor of the filtered signals no longer equals the filtered torque (the dynamics
+    are nonlinear in q and q̇): those samples are left out of the fit
+    (:data:`MAX_HIGH_FREQUENCY`)."""
     import scipy.ndimage
     import scipy.signal
 
@@ -262,9 +263,11 @@ def high_frequency(log: Log, cutoff: float) -> FloatArray:
     fs = 1.0 / dt
     hf = log.tau - scipy.signal.filtfilt(b, a, log.tau, axis=0)
     width = max(3, int(fs / cutoff))
-    rms = np.sqrt(scipy.ndimage.uniform_filter1d(hf * hf, width, axis=0, mode="nearest"))
+    rms = np.sqrt(np.maximum(scipy.ndimage.uniform_filter1d(hf * hf, width, axis=0,
+                                                          mode="nearest"), 0.0))
     level = np.median(rms, axis=0)
-    floor = 1e-9 * (np.abs(log.tau).max(axis=0) + 1e-300)
+    # content below 0.1 % of the joint's RMS torque is never a burst (noise-free logs)
+    floor = 1e-3 * np.sqrt(np.mean(log.tau ** 2, axis=0)) + 1e-300
     ratio = rms / np.maximum(level, floor)
     return ratio[_kept(log.t.size, fs, cutoff)].max(axis=1)
 
