@@ -85,7 +85,7 @@ def wrong_prior(pi: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     return out
 
 
-def one_seed(robot_name: str, seed: int, sigma_tau: np.ndarray) -> dict:
+def one_seed(robot_name: str, seed: int, sigma_tau: np.ndarray, weight=None) -> dict:
     import ofsmc
     from ofsmc.errors import IdentificationError
     from ofsmc.ident import identify, load_log, predict_torque
@@ -120,7 +120,7 @@ def one_seed(robot_name: str, seed: int, sigma_tau: np.ndarray) -> dict:
         rng = np.random.default_rng(seed)
         prior = np.concatenate([wrong_prior(full.pi, rng), np.zeros(3 * nv)])
         t0 = time.perf_counter()
-        cons = identify([fit], robot, consistent=True, prior=prior)
+        cons = identify([fit], robot, consistent=True, prior=prior, weight=weight)
         out["consistent_seconds"] = time.perf_counter() - t0
         for label, ident in (("ls", ls), ("iv", iv)):
             if ident is None:
@@ -157,8 +157,8 @@ def one_seed(robot_name: str, seed: int, sigma_tau: np.ndarray) -> dict:
 
 
 def _work(job) -> dict:
-    robot, seed, sigma_tau, path = job
-    rec = one_seed(robot, seed, np.asarray(sigma_tau))
+    robot, seed, sigma_tau, path, weight = job
+    rec = one_seed(robot, seed, np.asarray(sigma_tau), weight)
     tmp = Path(f"{path}.tmp")
     tmp.write_text(json.dumps(rec))
     tmp.replace(path)
@@ -213,6 +213,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--robots", default=",".join(ROBOTS))
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", default="out/bench-identification")
+    parser.add_argument("--weight", type=float, default=None,
+                        help="the consistent solution's divergence weight (default: chosen on "
+                        "the held-out data)")
     args = parser.parse_args(argv)
     folder = Path(args.out)
     folder.mkdir(parents=True, exist_ok=True)
@@ -222,7 +225,7 @@ def main(argv: list[str] | None = None) -> int:
         if not rms_file.exists():
             rms_file.write_text(json.dumps(torque_rms(robot).tolist()))
         sigma = (TORQUE_NOISE * np.array(json.loads(rms_file.read_text()))).tolist()
-        jobs += [(robot, s, sigma, str(folder / f"{robot}-{s}.json"))
+        jobs += [(robot, s, sigma, str(folder / f"{robot}-{s}.json"), args.weight)
                  for s in range(args.seeds) if not (folder / f"{robot}-{s}.json").exists()]
     t0 = time.perf_counter()
     if args.workers > 1 and jobs:
