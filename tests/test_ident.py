@@ -334,3 +334,14 @@ def test_the_cli_takes_the_new_options_and_refuses_what_cannot_apply(noisy_runs,
                          capsys)
     assert code == 0, err
     assert "prior: box" in out and "directions: there the prior decides" in out
+
+
+def test_a_prior_of_point_masses_is_moved_just_inside_the_cone(tmp_path) -> None:
+    """The paper's two-link arm has point-mass links: their pseudo-inertias are singular, and
+    the log-det divergence needs J⁰ ≻ 0 — the prior's bodies move inside by 1e-6 of their
+    trace (said in the report) and the solution is physical and fits."""
+    robot = ofsmc.load_robot("two_link_planar", params="base")
+    csv = inverse_dynamics_csv(robot, tmp_path / "run.csv")
+    cons = identify([csv], robot, consistent=True, held=False)
+    assert "moved inside by 1e-6" in cons.prior and min(cons.min_pseudo_inertia_eig) > 0
+    assert cons.heldout_rms.max() < 1e-3 * np.abs(robot.pi).max()

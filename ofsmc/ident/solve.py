@@ -366,6 +366,10 @@ def identify(files, robot, *, params: str = "base", consistent: bool = False,
         out.heldout_samples = th.size // nv
     if consistent:
         x0, label = _prior(prior, full_robot, robot)
+        x0, moved_in = _inside(x0, nb, body_names)
+        if moved_in:
+            label += (f" ({', '.join(moved_in)} at the cone's edge — a point mass, a rod — "
+                      "moved inside by 1e-6 of its trace)")
         mask_h = None if Yh is None else (speed_h >= min_speed).astype(float) * np.repeat(
             np.concatenate([high_frequency(lg, cutoff) for lg in held_logs])
             <= MAX_HIGH_FREQUENCY, nv)
@@ -462,6 +466,38 @@ def _iv(x, cov, A, tau, w2, P, pbase, full_robot, logs, train_logs, validate, ho
         if moved < IV_TOLERANCE:
             break
     return x, cov, classical, L, it, moves
+
+
+def _inside(x0: FloatArray, nb: int, body_names: list[str]) -> tuple[FloatArray, list[str]]:
+    """The prior with every body on the cone's edge (a singular pseudo-inertia: a point mass
+    like the paper's links, a rod, a plate) moved just inside, ``J + 1e-6 tr(J) 1`` — the
+    log-det divergence needs J⁰ ≻ 0. A body clearly outside (λ_min < −1e-9 tr J) is refused.
+
+    Raises:
+        IdentificationError: naming the bodies that are not physical.
+    """
+    from ofsmc.robot.pseudo_inertia import pi_from_pseudo, pseudo_inertia
+
+    x0 = x0.copy()
+    moved, bad = [], []
+    J = np.empty((4, 4))
+    for k in range(nb):
+        pseudo_inertia(np.ascontiguousarray(x0[10 * k:10 * k + 10]), J)
+        tr = float(np.trace(J))
+        low = float(np.linalg.eigvalsh(J)[0])
+        if not tr > 0 or low < -1e-9 * tr:
+            bad.append(body_names[k])
+        elif low < 1e-6 * tr:
+            out = np.empty(10)
+            pi_from_pseudo(J + 1e-6 * tr * np.eye(4), out)
+            x0[10 * k:10 * k + 10] = out
+            moved.append(body_names[k])
+    if bad:
+        raise IdentificationError(
+            f"the prior's bodies {', '.join(bad)} are not physical (their pseudo-inertia has a "
+            "negative eigenvalue): a log-det prior must be physical; give --prior box or a "
+            "physical parameters file")
+    return x0, moved
 
 
 def _prior(prior, full_robot, robot) -> tuple[FloatArray, str]:
