@@ -149,9 +149,9 @@ def get_argument_parser() -> argparse.ArgumentParser:
                    "(default 0.2; 0: none)")
     p.add_argument("--validate", nargs="+", default=(), metavar="FILE",
                    help="validate on these files instead of a held-out share")
-    p.add_argument("--prior", default="urdf", metavar="urdf|box|FILE",
+    p.add_argument("--prior", default=None, metavar="urdf|box|FILE",
                    help="--consistent: the prior the log-det divergence pulls towards (the "
-                   "URDF's values, a box guess, or a parameters file)")
+                   "URDF's values, the default; a box guess; or a parameters file)")
     p.add_argument("--weight", type=float, default=None,
                    help="--consistent: the divergence's weight (default: chosen on the "
                    "held-out data)")
@@ -637,14 +637,13 @@ def cmd_identify(args: argparse.Namespace) -> int:
     robot = load_robot(robot_name, params="base", friction=args.friction,
                        armature=args.armature,
                        lock=None if lock is None else lock_map(lock))
-    for flag, value, default in (("--prior", args.prior, "urdf"),
-                                 ("--weight", args.weight, None)):
-        if value != default and not args.consistent:
+    for flag, value in (("--prior", args.prior), ("--weight", args.weight)):
+        if value is not None and not args.consistent:
             raise ConfigError(f"{flag} shapes the consistent solution only: add --consistent")
     if args.validate and args.holdout != 0.2:
         raise ConfigError("--holdout and --validate both choose the validation data: give one")
     prior = args.prior
-    if prior not in ("urdf", "box"):
+    if prior not in (None, "urdf", "box"):
         from ofsmc.ident import read_parameters
 
         prior = read_parameters(prior)
@@ -678,12 +677,16 @@ def cmd_identify(args: argparse.Namespace) -> int:
               "samples): " + "  ".join(f"{x:.3g}" for x in ident.heldout_rms))
     else:
         print("no held-out data (--holdout 0): the residual above is on the fit's own data")
+    if ident.slow:
+        print(f"{100 * ident.slow:.2g} % of the rows were left out: their joint moved slower "
+              f"than --min-speed {ident.min_speed:g} rad/s")
     if ident.bursts:
-        print(f"{ident.bursts:.1%} of the samples were left out: their torque carried more than "
-              "10× its usual content above the cutoff (a burst the low-pass cannot follow)")
+        print(f"{100 * ident.bursts:.2g} % of the samples were left out: their torque carried "
+              "more than 10× its usual content above the cutoff (a burst the low-pass cannot "
+              "follow)")
     if ident.unexplained:
-        print(f"{ident.unexplained:.1%} of the rows were left out: the rigid-body model did not "
-              "explain them (residual beyond 6 robust σ)")
+        print(f"{100 * ident.unexplained:.2g} % of the rows were left out: the rigid-body "
+              "model did not explain them (residual beyond 6 robust σ)")
     print(f"{ident.effective_samples:.0f} effective samples of {ident.samples} (σ from the HAC "
           f"sandwich over {ident.bandwidth} lags); the position noise reaching q̈ explains at "
           f"most {max(ident.noise_share, default=0.0):.1%} of a joint's torque")

@@ -345,3 +345,25 @@ def test_a_prior_of_point_masses_is_moved_just_inside_the_cone(tmp_path) -> None
     cons = identify([csv], robot, consistent=True, held=False)
     assert "moved inside by 1e-6" in cons.prior and min(cons.min_pseudo_inertia_eig) > 0
     assert cons.heldout_rms.max() < 1e-3 * np.abs(robot.pi).max()
+
+
+def test_without_held_out_data_the_consistent_weight_is_the_default_or_the_given(noisy_runs):
+    robot = ofsmc.load_robot("ur5", params="base")
+    none = identify([noisy_runs[0]], robot, consistent=True, holdout=0.0)
+    assert none.heldout_rms is None and not none.weights_tried and none.weight == 1e-3
+    given = identify([noisy_runs[0]], robot, consistent=True, holdout=0.0, weight=1e3)
+    assert given.weight == 1e3 and max(given.moved["divergence"]) < max(none.moved["divergence"])
+    with pytest.raises(IdentificationError, match="prior shapes the consistent solution only"):
+        identify([noisy_runs[0]], robot, prior="box")
+    # the consistent residual is over the rows the fit kept, as the base one
+    base = identify([noisy_runs[0]], robot, holdout=0.0)
+    assert np.all(none.residual_rms <= 1.5 * base.residual_rms)
+
+
+def test_rows_slower_than_min_speed_are_left_out_and_counted(noisy_runs):
+    robot = ofsmc.load_robot("ur5", params="base", friction=True)
+    default = identify([noisy_runs[0]], robot)
+    none = identify([noisy_runs[0]], robot, min_speed=0.0)
+    more = identify([noisy_runs[0]], robot, min_speed=0.5)
+    assert none.slow == 0.0 < default.slow < more.slow and default.min_speed == 0.05
+    assert not np.allclose(none.theta, more.theta)

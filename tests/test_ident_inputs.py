@@ -306,3 +306,24 @@ def test_a_log_splits_into_fit_and_held_out_parts(robot, clean):
     head, tail = log.split(0.2)
     assert head.t.size + tail.t.size == log.t.size and tail.t[0] > head.t[-1]
     assert abs(tail.t.size - 0.2 * log.t.size) <= 1 and "held-out" in tail.path
+
+
+def test_a_saturated_joint_of_an_outstretched_arm_is_no_outlier(tmp_path):
+    """UR5's shoulder saturates at 150 N·m on the excitation and decelerates at ~600 rad/s²
+    where the arm is outstretched — 12× what the mass matrix at the log's median posture
+    allows: exact positions there are no outliers (the bound takes M where the arm is)."""
+    import dataclasses
+
+    from ofsmc.scenarios import default_scenario, run_scenario
+    from ofsmc.sim import NoiseConfig
+
+    scn = default_scenario("ur5", "aofbsmc")
+    scn = dataclasses.replace(
+        scn, reference=dataclasses.replace(scn.reference, kind="excitation"),
+        sim=dataclasses.replace(scn.sim, duration=20.0, noise=NoiseConfig(sigma_tau=0.5)))
+    res = run_scenario(scn, design=False)
+    assert np.abs(res.signals["tau"][:, 0]).max() >= 149.0  # it saturates
+    path = res.save(tmp_path / "sat.npz")
+    robot = ofsmc.load_robot("ur5", params="base")
+    ident = identify([path], robot)
+    assert ident.heldout_rms is not None

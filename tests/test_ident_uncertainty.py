@@ -133,3 +133,16 @@ def test_iv_is_consistent_where_least_squares_is_not():
     x_ls, _, x_iv, cov_iv = _iv_problem(rng, 20000, True)
     assert abs(x_ls[0] - 2.0) > 0.1  # attenuated and pulled by the correlation
     assert abs(x_iv[0] - 2.0) < 4 * math.sqrt(cov_iv[0, 0])
+
+
+def test_hausman_where_iv_comes_out_the_more_certain_uses_its_conservative_form():
+    """A sample where Cov_IV < Cov_LS in every direction (no positive difference to test): the
+    conservative form dᵀCov_IV⁻¹d tests instead — a difference of many σ is still found — and
+    a test without any direction says it is inconclusive, never "not biased"."""
+    cov_ls = np.eye(3)
+    cov_iv = 0.25 * np.eye(3)
+    test = hausman_test(np.array([3.0, 0.0, 0.0]), cov_iv, np.zeros(3), cov_ls)
+    assert test.conservative and test.dof == 3 and test.biased
+    assert "conservative form" in test.verdict
+    none = hausman_test(np.zeros(3), np.zeros((3, 3)), np.zeros(3), np.zeros((3, 3)))
+    assert none.dof == 0 and not none.biased and "inconclusive" in none.verdict

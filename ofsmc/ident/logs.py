@@ -171,9 +171,10 @@ def check_outliers(log: Log, robot) -> None:
     """Refuse a position log with isolated glitches (an encoder's lost count, a corrupt
     sample). A sample's offset from its neighbours' midpoint, ``e_k = q_k − (q_{k−1} +
     q_{k+1})/2 = −q̈ dt²/2``, is bounded for a real arm by what its torques can accelerate:
-    ``|e| ≤ 3 · max|M⁻¹τ| dt²/2`` (M at the log's mean posture, the factor for the posture and
-    the velocity terms), plus :data:`OUTLIER_SIGMAS` robust σ of the noise and the encoder's
-    step. A sample beyond that is an outlier.
+    ``|e| ≤ 3 · (|M⁻¹τ| + |M⁻¹g|) dt²/2`` with M where the arm is
+    (:func:`_acceleration_bound`; the factor for the velocity terms), plus
+    :data:`OUTLIER_SIGMAS` robust σ of the noise and the encoder's step. A sample beyond that
+    is an outlier.
 
     Raises:
         IdentificationError: naming how many, the joint, the time and the size of the worst.
@@ -186,11 +187,7 @@ def check_outliers(log: Log, robot) -> None:
     sig = _robust_sigma(e)
     step = np.array([np.min(np.abs(c[c != 0])) if np.any(c != 0) else 0.0
                      for c in np.diff(q, axis=0).T])
-    try:
-        minv = np.linalg.inv(robot.mass_matrix(np.median(q, axis=0)))
-        accel = np.max(np.abs(log.tau @ minv.T), axis=0)
-    except (np.linalg.LinAlgError, ValueError):
-        accel = np.full(q.shape[1], np.inf)
+    accel = _acceleration_bound(log, robot)[1:-1]
     limit = 1.5 * accel * dt * dt + OUTLIER_SIGMAS * sig + 4.0 * step + 1e-12
     bad = np.abs(e) > limit
     if np.any(bad):
@@ -203,8 +200,32 @@ def check_outliers(log: Log, robot) -> None:
         raise IdentificationError(
             f"{log.path}: {count} position sample(s) are outliers, the worst of joint "
             f"{robot.joint_names[j]} at t = {t[k + 1]:.6g} s ({e[k, j]:+.3g} rad off its "
-            f"neighbours, where the torques allow at most {limit[j]:.2g}): remove or repair "
+            f"neighbours, where the torques allow at most {limit[k, j]:.2g}): remove or repair "
             "them before identifying (they would bias every parameter)")
+
+
+def _acceleration_bound(log: Log, robot, every: int = 10, reach: int = 3) -> FloatArray:
+    """Per sample and joint, a bound on |q̈| the logged torques allow: ``|M⁻¹| τ_peak +
+    |M⁻¹ g|`` at the posture of every ``every``-th sample (τ_peak the largest |τ| of the
+    samples up to the next evaluated one; M where the arm is — a saturated joint of an
+    outstretched arm accelerates an order of magnitude more than at the log's median
+    posture), its largest over ``reach`` evaluated neighbours on each side, times 3 for the
+    velocity terms. ``inf`` where M cannot be inverted."""
+    n, nv = log.q.shape
+    idx = np.arange(0, n, every)
+    peak = np.maximum.reduceat(np.abs(log.tau), idx, axis=0)
+    local = np.empty((idx.size, nv))
+    for i, k in enumerate(idx):
+        try:
+            minv = np.linalg.inv(robot.mass_matrix(log.q[k]))
+            local[i] = np.abs(minv) @ peak[i] + np.abs(minv @ robot.gravity(log.q[k]))
+        except (np.linalg.LinAlgError, ValueError):
+            local[i] = np.inf
+    wide = local.copy()
+    for r in range(1, reach + 1):
+        wide[r:] = np.maximum(wide[r:], local[:-r])
+        wide[:-r] = np.maximum(wide[:-r], local[r:])
+    return 3.0 * np.repeat(wide, every, axis=0)[:n]
 
 
 def _design(log: Log, cutoff: float):

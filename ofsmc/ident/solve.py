@@ -100,6 +100,9 @@ class Identification:
     unseen: dict | None = None
     unexplained: float = 0.0
     bursts: float = 0.0
+    slow: float = 0.0
+    min_speed: float = 0.0
+    base_std_classical: FloatArray | None = None
     iv_moves: list[float] = field(default_factory=list)
     iv_converged: bool | None = None
 
@@ -125,7 +128,8 @@ class Identification:
             "base_names": self.base_names, "base_theta": arr(self.base_theta),
             "base_std": arr(self.base_std), "prior": self.prior, "weight": self.weight,
             "weights_tried": self.weights_tried, "moved": self.moved, "unseen": self.unseen,
-            "unexplained": self.unexplained, "bursts": self.bursts,
+            "unexplained": self.unexplained, "bursts": self.bursts, "slow": self.slow,
+            "min_speed": self.min_speed, "base_std_classical": arr(self.base_std_classical),
             "iv_moves": self.iv_moves,
             "iv_converged": self.iv_converged,
             "kinematics": self.kinematics, "nonphysical_bodies": self.nonphysical_bodies,
@@ -162,7 +166,7 @@ Instruments = Callable[[Log, Any], Log]
 def identify(files, robot, *, params: str = "base", consistent: bool = False,
              cutoff: float = 10.0, held: bool = True, method: str = "ls",
              instruments: Instruments | None = None, holdout: float = DEFAULT_HOLDOUT,
-             validate=(), prior: str | Any = "urdf", weight: float | None = None,
+             validate=(), prior: str | Any | None = None, weight: float | None = None,
              min_speed: float | None = None) -> Identification:
     """Identify ``robot``'s parameters from logged runs (see the package's description).
 
@@ -185,7 +189,8 @@ def identify(files, robot, *, params: str = "base", consistent: bool = False,
         holdout: the share of each log (its last samples) kept out of the fit for
             validation (0: none); ignored when ``validate`` is given.
         validate: files kept out of the fit instead (their held-out residual is reported).
-        prior: of the consistent solution: ``"urdf"`` (the robot's values), ``"box"`` (each
+        prior: of the consistent solution (default ``"urdf"``; refused without
+            ``consistent``): ``"urdf"`` (the robot's values), ``"box"`` (each
             body a uniform cube of half its mass, :func:`~ofsmc.robot.pseudo_inertia.
             box_guess`), a parameters file's dict (:func:`~ofsmc.ident.read_parameters`) or
             the full parameters (10 per body, then the joint terms).
@@ -213,6 +218,10 @@ def identify(files, robot, *, params: str = "base", consistent: bool = False,
         raise IdentificationError(
             "method='iv' estimates identifiable parameters: params='full' has directions no "
             "data can see (use params='base', or consistent=True)")
+    for name, value in (("prior", prior), ("weight", weight)):
+        if value is not None and not consistent:
+            raise IdentificationError(f"{name} shapes the consistent solution only: give "
+                                      "consistent=True (--consistent)")
     if not (isinstance(holdout, int | float) and 0 <= holdout < 0.9):
         raise IdentificationError(f"holdout={holdout!r}: expected a share in [0, 0.9)")
     if weight is not None and not (isinstance(weight, int | float) and weight > 0
@@ -286,6 +295,7 @@ def identify(files, robot, *, params: str = "base", consistent: bool = False,
     if not (isinstance(min_speed, int | float) and 0 <= min_speed < math.inf):
         raise IdentificationError(f"min_speed={min_speed!r}: expected a speed ≥ 0 [rad/s]")
     mask = (speed >= min_speed).astype(float)
+    slow = float(1.0 - np.mean(mask))
     # samples in a burst the low-pass cannot follow (high_frequency) carry no weight either
     burst = np.concatenate([high_frequency(lg, cutoff) for lg in train_logs]) \
         > MAX_HIGH_FREQUENCY
@@ -355,7 +365,7 @@ def identify(files, robot, *, params: str = "base", consistent: bool = False,
                          effective_samples=float(rows // nv / inflation) if inflation
                          else float(n_eff), method=method, std_classical=std_classical,
                          bandwidth=L, heldout=where, unexplained=unexplained, bursts=bursts,
-                         **ident_extra)
+                         slow=slow, min_speed=float(min_speed), **ident_extra)
     if params == "full" and not consistent:
         out.pi = pi_free
     elif not consistent:  # a representative (physical or not) that gives the same torques
@@ -365,7 +375,7 @@ def identify(files, robot, *, params: str = "base", consistent: bool = False,
         Yh, th, speed_h = _stack(full_robot, held_logs, cutoff, held)
         out.heldout_samples = th.size // nv
     if consistent:
-        x0, label = _prior(prior, full_robot, robot)
+        x0, label = _prior("urdf" if prior is None else prior, full_robot, robot)
         x0, moved_in = _inside(x0, nb, body_names)
         if moved_in:
             label += (f" ({', '.join(moved_in)} at the cone's edge — a point mass, a rod — "
@@ -376,11 +386,12 @@ def identify(files, robot, *, params: str = "base", consistent: bool = False,
         _consistent(out, x, cov, Rb, x0, nb, Yh, th, mask_h, w_joint, weight, terms, nv, L)
         out.prior = label
         out.base_names, out.base_theta, out.base_std = list(base_names), x, out_std
+        out.base_std_classical = std_classical
         out.names = list(full_robot.parameterization.names)
         out.params = "full"
         out.unseen = _unseen(Rb, body_names, out.names)
-        out.residual_rms = np.sqrt(np.mean(((Yf @ out.theta - tau).reshape(-1, nv)) ** 2,
-                                           axis=0))
+        out.residual_rms = np.sqrt(np.sum((((Yf @ out.theta - tau) * mask).reshape(-1, nv))
+                                          ** 2, axis=0) / np.maximum(kept_rows, 1))
     if held_logs:
         theta_full = out.theta if out.params == "full" else Pb @ out.theta
         out.heldout_rms = np.sqrt(np.mean(((Yh @ theta_full - th).reshape(-1, nv)) ** 2,
@@ -552,7 +563,7 @@ def _consistent(out: Identification, theta_b, cov_b, R, x0, nb, Yh, th, mask_h, 
     c = float(theta_b @ Si @ theta_b)
     floors = np.repeat([JOINT_FLOOR[t] for t in terms], nv) if terms else np.zeros(0)
     scale = np.maximum(np.abs(x0[10 * nb:]), floors)
-    wrow = np.tile(w_joint, 1 if Yh is None else Yh.shape[0] // nv) * mask_h
+    wrow = None if Yh is None else np.tile(w_joint, Yh.shape[0] // nv) * mask_h
 
     def heldout(x):
         return np.sum(((wrow * (Yh @ x - th)) ** 2).reshape(-1, nv), axis=1)

@@ -99,20 +99,26 @@ class Hausman:
     dof: int
     p_value: float
     level: float = 0.05
+    conservative: bool = False
 
     @property
     def biased(self) -> bool:
-        return self.p_value < self.level
+        return self.dof > 0 and self.p_value < self.level
 
     @property
     def verdict(self) -> str:
+        if self.dof == 0:
+            return "the Hausman test is inconclusive here (no direction to test)"
+        form = (" in its conservative form dᵀCov_IV⁻¹d: Cov_IV − Cov_LS is not positive "
+                "semi-definite here" if self.conservative else "")
         return (f"least squares is {'' if self.biased else 'not '}biased here (Hausman "
                 f"H = {self.statistic:.3g} on {self.dof} degrees of freedom, p = "
-                f"{self.p_value:.3g}{' <' if self.biased else ' ≥'} {self.level:g})")
+                f"{self.p_value:.3g}{' <' if self.biased else ' ≥'} {self.level:g}{form})")
 
     def as_dict(self) -> dict:
         return {"statistic": self.statistic, "dof": self.dof, "p_value": self.p_value,
-                "level": self.level, "biased": self.biased, "verdict": self.verdict}
+                "level": self.level, "biased": self.biased, "conservative": self.conservative,
+                "verdict": self.verdict}
 
 
 def hausman_test(theta_iv: FloatArray, cov_iv: FloatArray, theta_ls: FloatArray,
@@ -128,10 +134,20 @@ def hausman_test(theta_iv: FloatArray, cov_iv: FloatArray, theta_ls: FloatArray,
     V = (cov_iv - cov_ls) / np.outer(s, s)
     V = 0.5 * (V + V.T)
     lam, U = np.linalg.eigh(V)
-    keep = lam > 1e-8 * max(float(lam.max()), 1e-300)
+    big = max(float(np.abs(lam).max()), 1e-300)
+    conservative = bool(lam.min() < -1e-6 * big)
+    if conservative:
+        # in a sample (HAC covariances, a misspecified model) IV can come out the more
+        # certain in some directions, where the difference is not a covariance: test with
+        # Cov_IV itself, which bounds the difference from above — a smaller H, so a verdict
+        # of "biased" still holds
+        W = cov_iv / np.outer(s, s)
+        lam, U = np.linalg.eigh(0.5 * (W + W.T))
+        big = max(float(np.abs(lam).max()), 1e-300)
+    keep = lam > 1e-8 * big
     if not np.any(keep):
-        return Hausman(0.0, 0, 1.0, level)
+        return Hausman(0.0, 0, 1.0, level, conservative)
     x = U[:, keep].T @ (d / s)
     stat = float(np.sum(x * x / lam[keep]))
     dof = int(keep.sum())
-    return Hausman(stat, dof, float(scipy.stats.chi2.sf(stat, dof)), level)
+    return Hausman(stat, dof, float(scipy.stats.chi2.sf(stat, dof)), level, conservative)
