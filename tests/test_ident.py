@@ -367,3 +367,24 @@ def test_rows_slower_than_min_speed_are_left_out_and_counted(noisy_runs):
     more = identify([noisy_runs[0]], robot, min_speed=0.5)
     assert none.slow == 0.0 < default.slow < more.slow and default.min_speed == 0.05
     assert not np.allclose(none.theta, more.theta)
+
+
+def test_where_position_noise_biases_least_squares_iv_corrects_it_and_hausman_says_so(tmp_path):
+    """The three-link arm under the paper's noise (σ_q = 1e-3 rad reaching q̈ through the
+    differences: errors in variables): LS misses the truth by several σ, IV's estimate is
+    within 3σ of it, and the Hausman test calls LS biased (by hundreds of its χ² units)."""
+    from ofsmc.ident.solve import _as_kind, _extended_base
+    from ofsmc.scenarios import closed_loop_instruments
+
+    scn = default_scenario("three_link_planar_vertical", "aofbsmc")
+    scn = dataclasses.replace(scn, reference=dataclasses.replace(scn.reference, kind="excitation"),
+                              sim=dataclasses.replace(scn.sim, duration=20.0, noise=PAPER_NOISE))
+    path = run_scenario(scn, design=False).save(tmp_path / "tl.npz")
+    robot = ofsmc.load_robot("three_link_planar_vertical", params="base")
+    full = _as_kind(robot, "full")
+    truth = _extended_base(full).regroup @ full.theta
+    ls = identify([path], robot)
+    iv = identify([path], robot, method="iv", instruments=closed_loop_instruments())
+    z_ls, z_iv = (ls.theta - truth) / ls.std, (iv.theta - truth) / iv.std
+    assert np.sqrt(np.mean(z_ls ** 2)) > 1.5 and np.mean(np.abs(z_iv) <= 3) >= 0.85
+    assert iv.hausman["biased"] and iv.hausman["p_value"] < 1e-6
