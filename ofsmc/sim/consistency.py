@@ -9,7 +9,14 @@ From the logged θ̂ (any adaptive law, any parameterization that gives bodies: 
 - ``body_mass_error``, ``body_com_error``, ``body_inertia_error`` (samples, bodies): the
   estimate's error in mass [kg], centre of mass [m] and rotational inertia about it [kg·m²];
 - ``param_distance`` (samples,): the distance in the law's own metric — ½ θ̃ᵀΓ⁻¹θ̃ for the
-  gradient law, Σ d_ψ(J‖Ĵ)/γ for log-det — the parameter term of V.
+  gradient law, Σ d_ψ(J‖Ĵ)/γ for log-det — the parameter term of V;
+- ``base_error`` (samples,): ``‖R(π̂ − π)‖ / ‖R π‖``, the relative error of the *base*
+  parameters (R the regrouping of :func:`~ofsmc.robot.params.base`): only they can converge —
+  a fixed-base arm's full parameters have directions no motion excites;
+- ``prediction_error`` (samples,): the RMS torque error of π̂ over a fixed stretch of the
+  reference (its first 10 s, 200 samples, inverse dynamics at q_d, q̇_d, q̈_d) relative to the
+  true model's RMS torque there: ``sqrt(π̃ᵀ G π̃ / πᵀ G π)`` with the stretch's Gram matrix
+  ``G = ΦᵀΦ`` (every sample costs a 10N-square product, not 200 regressors).
 
 The metrics (:func:`~ofsmc.sim.compute_metrics`) add ``min_pseudo_inertia_eig`` (smallest over
 bodies and time) and ``nonphysical_samples`` (samples at which any body is non-physical).
@@ -52,7 +59,39 @@ def consistency_signals(plant_robot, controller, theta_hat: FloatArray) -> dict[
         mass, com, inertia = (np.empty(PI.shape[:2]) for _ in range(3))
         body_errors(PI, truth, mass, com, inertia)
         out.update(body_mass_error=mass, body_com_error=com, body_inertia_error=inertia)
+        out.update(_convergence(plant_robot, controller, PI.reshape(PI.shape[0], -1)))
     if plant_robot.parameterization is par:
         out["param_distance"] = np.asarray(adaptation.divergence(plant_robot.theta, theta_hat),
                                            dtype=float)
+    return out
+
+
+#: the stretch of the reference the prediction error is measured on: [0, 10] s, 200 samples
+PREDICTION_STRETCH = (10.0, 200)
+
+
+def _convergence(plant_robot, controller, PI: FloatArray) -> dict[str, FloatArray]:
+    """``base_error`` and ``prediction_error`` over the run (module description)."""
+    pi = np.asarray(plant_robot.pi, dtype=float)
+    D = PI - pi[None, :]
+    R = plant_robot.with_parameterization("base").parameterization.regroup
+    base = R @ pi
+    out = {"base_error": np.linalg.norm(D @ R.T, axis=1) / max(float(np.linalg.norm(base)),
+                                                                1e-300)}
+    reference = getattr(controller, "reference", None)
+    if reference is None:
+        return out
+    span, count = PREDICTION_STRETCH
+    t = np.linspace(0.0, span, count)
+    try:
+        qd, vd, ad = reference.sample(t)
+    except (TypeError, ValueError, AttributeError):
+        return out
+    Phi = np.vstack([plant_robot.full_regressor(qd[k], vd[k], vd[k], ad[k])
+                     for k in range(count)])
+    G = Phi.T @ Phi
+    scale = float(pi @ G @ pi)
+    if scale > 0:
+        out["prediction_error"] = np.sqrt(np.maximum(np.einsum("ki,ij,kj->k", D, G, D), 0.0)
+                                          / scale)
     return out

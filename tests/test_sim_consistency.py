@@ -1,0 +1,59 @@
+"""Convergence of an adaptive run's estimate, over time: the base-parameter error and the
+prediction error (what can converge), checked against their definitions."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+import ofsmc
+from ofsmc.scenarios import build, default_scenario
+from ofsmc.sim import simulate
+from ofsmc.sim.consistency import PREDICTION_STRETCH, consistency_signals
+
+
+def _run(theta_hat, duration=0.02):
+    scn = default_scenario("ur5", "asmc", params="full")
+    scn = dataclasses.replace(scn, sim=dataclasses.replace(scn.sim, duration=duration),
+                              controller=dataclasses.replace(scn.controller,
+                                                             theta_hat=tuple(theta_hat)))
+    plant, ctl, sim = build(scn)
+    return plant, ctl, simulate(plant, ctl, sim)
+
+
+def test_from_the_truth_both_errors_start_at_zero_and_unseen_directions_do_not_count():
+    robot = ofsmc.load_robot("ur5", params="full")
+    _, _, res = _run(robot.theta)
+    m = res.metrics()
+    assert m["base_error_start"] == pytest.approx(0.0, abs=1e-12)
+    assert m["prediction_error_start"] == pytest.approx(0.0, abs=1e-12)
+    # a direction no torque depends on (the null space of the regrouping): the full estimate
+    # is wrong, the base parameters and every torque are not
+    R = robot.with_parameterization("base").parameterization.regroup
+    null = np.linalg.svd(R)[2][-1]
+    _, _, off = _run(robot.theta + 0.05 * np.abs(robot.theta).max() * null)
+    m = off.metrics()
+    # (the Gram form's square root meets rounding at √ε: 1e-8, not 1e-16)
+    assert m["base_error_start"] < 1e-10 and m["prediction_error_start"] < 1e-8
+    assert m["param_distance_start"] > 1e-6
+
+
+def test_the_errors_follow_their_definitions():
+    """base_error = ‖R π̃‖/‖Rπ‖; prediction_error = the RMS of Φπ̃ over the stretch over that
+    of Φπ — by direct sums, for a wrong estimate."""
+    robot = ofsmc.load_robot("ur5", params="full")
+    wrong = robot.theta * np.linspace(0.6, 1.4, robot.theta.size)
+    plant, ctl, res = _run(wrong)
+    sig = consistency_signals(plant, ctl, res.signals["theta_hat"][:1])
+    R = plant.with_parameterization("base").parameterization.regroup
+    d = wrong - plant.pi
+    assert sig["base_error"][0] == pytest.approx(np.linalg.norm(R @ d)
+                                                 / np.linalg.norm(R @ plant.pi), rel=1e-10)
+    span, count = PREDICTION_STRETCH
+    qd, vd, ad = ctl.reference.sample(np.linspace(0, span, count))
+    tau_err = [plant.full_regressor(qd[k], vd[k], vd[k], ad[k]) @ d for k in range(count)]
+    tau = [plant.full_regressor(qd[k], vd[k], vd[k], ad[k]) @ plant.pi for k in range(count)]
+    expected = np.sqrt(np.sum(np.square(tau_err)) / np.sum(np.square(tau)))
+    assert sig["prediction_error"][0] == pytest.approx(expected, rel=1e-9)
