@@ -57,3 +57,27 @@ def test_the_errors_follow_their_definitions():
     tau = [plant.full_regressor(qd[k], vd[k], vd[k], ad[k]) @ plant.pi for k in range(count)]
     expected = np.sqrt(np.sum(np.square(tau_err)) / np.sum(np.square(tau)))
     assert sig["prediction_error"][0] == pytest.approx(expected, rel=1e-9)
+
+
+def test_the_run_plot_gets_a_convergence_row(tmp_path, monkeypatch):
+    """The figure of an adaptive run ends with one axis across it: the base error and the
+    prediction error over time."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from ofsmc.viz import plots
+
+    robot = ofsmc.load_robot("ur5", params="full")
+    _, _, res = _run(robot.theta * 0.8, duration=0.05)
+    made = []
+    real = plots.save_figure
+
+    def keep(fig, path, dpi=110):
+        made.append([ax.get_ylabel() for ax in fig.axes])
+        return real(fig, path, dpi)
+
+    monkeypatch.setattr(plots, "save_figure", keep)
+    plots.plot_run(res, tmp_path / "r.png")
+    labels = made[0]
+    assert labels[-1] == "relative error" and "λ_min(Ĵ) [kg·m²]" in labels
+    assert (tmp_path / "r.png").stat().st_size > 10_000
