@@ -36,6 +36,17 @@ def bench(name: str) -> dict[str, float]:
         "coriolis_matrix": median_us(lambda: robot.coriolis_matrix(q, v)),
         "gravity": median_us(lambda: robot.gravity(q)),
     }
+    # composite adaptation's prediction model: the momentum and bias regressors (Y_p, Y_h),
+    # the compiled tree's passes against the Pinocchio reference (10 N Coriolis evaluations)
+    from ofsmc.dynamics.momentum import momentum_regressors
+    from ofsmc.robot.momentum import bias_regressor, momentum_regressor
+
+    full = ofsmc.load_robot(name, params="full")
+    tree = full.compiled_tree()
+    momentum_regressors(tree, q, v)  # compiled once
+    out["Y_p, Y_h (compiled tree)"] = median_us(lambda: momentum_regressors(tree, q, v))
+    out["Y_p, Y_h (Pinocchio reference)"] = median_us(
+        lambda: (momentum_regressor(full, q, v), bias_regressor(full, q, v)), number=20)
     return out
 
 
