@@ -1,19 +1,18 @@
 r"""The momentum form's regressors on the compiled tree (composite adaptation's prediction
 model; Pinocchio's reference is :mod:`ofsmc.robot.momentum`).
 
-- ``Y_p(q, q̇)``, the regressor of ``p = M(q) q̇``: the Slotine–Li regressor ``Y(q, 0, 0, q̇)``
-  without gravity, one transpose pass per row (:func:`~ofsmc.dynamics.tree.
-  regressor_transpose_kin` with ``s = e_i``).
-- ``Y_h(q, q̇)``, the regressor of ``h = −C(q, q̇)ᵀ q̇ + g(q)``: the gravity rows by the same
-  passes, and ``(Cᵀq̇)_i = ∂T/∂q_i`` (the kinetic energy's gradient: the Christoffel symbols'
-  first and third terms cancel) exactly by one forward pass: with body velocities ``V_b`` in
-  body frames, joint i moves every body b of its subtree by ``∂V_b/∂q_i = X_{b←i} (V_i ×
-  S_i)`` (motion cross product; ``X_{b←i}`` the motion transform from frame i to b), so
+``Y_p(q, q̇)``, the regressor of ``p = M(q) q̇`` (the Slotine–Li regressor ``Y(q, 0, 0, q̇)``
+without gravity), and ``Y_h(q, q̇)``, the regressor of ``h = −C(q, q̇)ᵀ q̇ + g(q)``, from one
+forward pass (:func:`momentum_regressors_kin`). ``(Cᵀq̇)_i = ∂T/∂q_i`` (the kinetic energy's
+gradient: the Christoffel symbols' first and third terms cancel), exactly: with body
+velocities ``V_b`` in body frames, joint i moves every body b of its subtree by ``∂V_b/∂q_i =
+X_{b←i} (V_i × S_i)`` (motion cross product; ``X_{b←i}`` the motion transform from frame i to
+b), so
 
-  .. math:: (C^T \dot q)_i = \sum_{b \in \text{subtree}(i)} V_b^T\, I_b\, X_{b←i}(V_i × S_i),
+.. math:: (C^T \dot q)_i = \sum_{b \in \text{subtree}(i)} V_b^T\, I_b\, X_{b←i}(V_i × S_i),
 
-  bilinear in the body's inertia — each term's regressor is ``∂/∂π_b ⟨V_b, I(π_b) Z⟩``
-  (:func:`~ofsmc.dynamics.tree._grad_add`). O(n²) per sample.
+bilinear in the body's inertia — each term's regressor is ``∂/∂π_b ⟨V_b, I(π_b) Z⟩``
+(:func:`~ofsmc.dynamics.tree._grad_add`). O(n²) per sample.
 
 Joint terms (armature's ``diag(q̇)`` in ``Y_p``, friction's in ``Y_h``) are the caller's.
 """
@@ -24,44 +23,54 @@ import numpy as np
 from numba import njit
 
 from ofsmc._validation import FloatArray
-from ofsmc.dynamics.tree import (
-    _cross,
-    _forward,
-    _grad_add,
-    joint_transforms,
-    regressor_transpose_kin,
-)
+from ofsmc.dynamics.tree import _cross, _forward, _grad_add, joint_transforms
 
 __all__ = ["momentum_regressors", "momentum_regressors_kin"]
 
 
+@njit(cache=True, inline="always")
+def _to_child(R, P, b, m0, m1, m2, m3, m4, m5):
+    """A motion vector (ω, v) of the parent's frame in child b's: ω' = Rᵀω, v' = Rᵀ(v + ω × p)."""
+    c0, c1, c2 = _cross(m0, m1, m2, P[b, 0], P[b, 1], P[b, 2])
+    t0, t1, t2 = m3 + c0, m4 + c1, m5 + c2
+    return (R[b, 0, 0] * m0 + R[b, 1, 0] * m1 + R[b, 2, 0] * m2,
+            R[b, 0, 1] * m0 + R[b, 1, 1] * m1 + R[b, 2, 1] * m2,
+            R[b, 0, 2] * m0 + R[b, 1, 2] * m1 + R[b, 2, 2] * m2,
+            R[b, 0, 0] * t0 + R[b, 1, 0] * t1 + R[b, 2, 0] * t2,
+            R[b, 0, 1] * t0 + R[b, 1, 1] * t1 + R[b, 2, 1] * t2,
+            R[b, 0, 2] * t0 + R[b, 1, 2] * t1 + R[b, 2, 2] * t2)
+
+
 @njit(cache=True)
 def momentum_regressors_kin(parent, kind, axis, R, P, g, v, Yp, Yh):
-    """``Yp``, ``Yh`` (each ``(n, 10 n)``) on precomputed joint transforms (module
-    description)."""
+    """``Yp``, ``Yh`` (each ``(n, 10 n)``) on precomputed joint transforms, from one forward
+    pass: with ``U_{b,i} = X_{b←i} S_i`` (joint i's motion seen from body b) a torque
+    ``τ_i = Σ_{b ∈ subtree(i)} ⟨U_{b,i}, f_b⟩``, so ``M q̇``'s row is ``Σ ∂⟨U, I_b V_b⟩`` (no
+    velocity products: ``a = q̇``, ``v = 0``), gravity's ``Σ ∂⟨U, I_b A^g_b⟩`` (A^g the
+    base's −g carried out), and Cᵀq̇'s ``Σ ∂⟨V_b, I_b Z_{b,i}⟩`` with ``Z = X_{b←i}(V_i × S_i)``
+    (module description)."""
     n = parent.size
     zeros = np.zeros(n)
-    s = np.zeros(n)
-    row = np.empty(10 * n)
     no_gravity = np.zeros(3)
-    for i in range(n):
-        s[:] = 0.0
-        s[i] = 1.0
-        regressor_transpose_kin(parent, kind, axis, R, P, no_gravity, zeros, zeros, v, s, row)
-        Yp[i, :] = row
-        regressor_transpose_kin(parent, kind, axis, R, P, g, zeros, zeros, zeros, s, row)
-        Yh[i, :] = row
     V = np.empty((n, 6))
     A = np.empty((n, 6))
     _forward(parent, kind, axis, R, P, v, zeros, no_gravity, V, A)
+    V0 = np.empty((n, 6))
+    Ag = np.empty((n, 6))
+    _forward(parent, kind, axis, R, P, zeros, zeros, g, V0, Ag)
+    U = np.empty((n, 6))
     Z = np.empty((n, 6))
     inside = np.zeros(n, dtype=np.bool_)
+    Yp[:, :] = 0.0
+    Yh[:, :] = 0.0
     for i in range(n):
         ax0, ax1, ax2 = axis[i, 0], axis[i, 1], axis[i, 2]
         if kind[i] == 0:  # S = (a, 0): V × S = (ω × a, v × a)
+            U[i, 0], U[i, 1], U[i, 2], U[i, 3], U[i, 4], U[i, 5] = ax0, ax1, ax2, 0.0, 0.0, 0.0
             z0, z1, z2 = _cross(V[i, 0], V[i, 1], V[i, 2], ax0, ax1, ax2)
             z3, z4, z5 = _cross(V[i, 3], V[i, 4], V[i, 5], ax0, ax1, ax2)
         else:  # S = (0, a): V × S = (0, ω × a)
+            U[i, 0], U[i, 1], U[i, 2], U[i, 3], U[i, 4], U[i, 5] = 0.0, 0.0, 0.0, ax0, ax1, ax2
             z0 = z1 = z2 = 0.0
             z3, z4, z5 = _cross(V[i, 0], V[i, 1], V[i, 2], ax0, ax1, ax2)
         Z[i, 0], Z[i, 1], Z[i, 2], Z[i, 3], Z[i, 4], Z[i, 5] = z0, z1, z2, z3, z4, z5
@@ -73,13 +82,15 @@ def momentum_regressors_kin(parent, kind, axis, R, P, g, v, Yp, Yh):
                 if p < 0 or not inside[p]:
                     continue
                 inside[b] = True
-                # to the child frame: ω' = Rᵀω, v' = Rᵀ(v + ω × p)
-                w0, w1, w2 = Z[p, 0], Z[p, 1], Z[p, 2]
-                c0, c1, c2 = _cross(w0, w1, w2, P[b, 0], P[b, 1], P[b, 2])
-                t0, t1, t2 = Z[p, 3] + c0, Z[p, 4] + c1, Z[p, 5] + c2
-                for k in range(3):
-                    Z[b, k] = R[b, 0, k] * w0 + R[b, 1, k] * w1 + R[b, 2, k] * w2
-                    Z[b, 3 + k] = R[b, 0, k] * t0 + R[b, 1, k] * t1 + R[b, 2, k] * t2
+                (U[b, 0], U[b, 1], U[b, 2], U[b, 3], U[b, 4], U[b, 5]) = _to_child(
+                    R, P, b, U[p, 0], U[p, 1], U[p, 2], U[p, 3], U[p, 4], U[p, 5])
+                (Z[b, 0], Z[b, 1], Z[b, 2], Z[b, 3], Z[b, 4], Z[b, 5]) = _to_child(
+                    R, P, b, Z[p, 0], Z[p, 1], Z[p, 2], Z[p, 3], Z[p, 4], Z[p, 5])
+            u0, u1, u2, u3, u4, u5 = U[b, 0], U[b, 1], U[b, 2], U[b, 3], U[b, 4], U[b, 5]
+            _grad_add(Yp[i], b, 1.0, u0, u1, u2, u3, u4, u5, V[b, 0], V[b, 1], V[b, 2],
+                      V[b, 3], V[b, 4], V[b, 5])
+            _grad_add(Yh[i], b, 1.0, u0, u1, u2, u3, u4, u5, Ag[b, 0], Ag[b, 1], Ag[b, 2],
+                      Ag[b, 3], Ag[b, 4], Ag[b, 5])
             _grad_add(Yh[i], b, -1.0, V[b, 0], V[b, 1], V[b, 2], V[b, 3], V[b, 4], V[b, 5],
                       Z[b, 0], Z[b, 1], Z[b, 2], Z[b, 3], Z[b, 4], Z[b, 5])
 
