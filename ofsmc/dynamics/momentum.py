@@ -23,22 +23,9 @@ import numpy as np
 from numba import njit
 
 from ofsmc._validation import FloatArray
-from ofsmc.dynamics.tree import _cross, _forward, _grad_add, joint_transforms
+from ofsmc.dynamics.tree import _cross, _forward, _grad_add, _to_child, joint_transforms
 
 __all__ = ["momentum_regressors", "momentum_regressors_kin"]
-
-
-@njit(cache=True, inline="always")
-def _to_child(R, P, b, m0, m1, m2, m3, m4, m5):
-    """A motion vector (ω, v) of the parent's frame in child b's: ω' = Rᵀω, v' = Rᵀ(v + ω × p)."""
-    c0, c1, c2 = _cross(m0, m1, m2, P[b, 0], P[b, 1], P[b, 2])
-    t0, t1, t2 = m3 + c0, m4 + c1, m5 + c2
-    return (R[b, 0, 0] * m0 + R[b, 1, 0] * m1 + R[b, 2, 0] * m2,
-            R[b, 0, 1] * m0 + R[b, 1, 1] * m1 + R[b, 2, 1] * m2,
-            R[b, 0, 2] * m0 + R[b, 1, 2] * m1 + R[b, 2, 2] * m2,
-            R[b, 0, 0] * t0 + R[b, 1, 0] * t1 + R[b, 2, 0] * t2,
-            R[b, 0, 1] * t0 + R[b, 1, 1] * t1 + R[b, 2, 1] * t2,
-            R[b, 0, 2] * t0 + R[b, 1, 2] * t1 + R[b, 2, 2] * t2)
 
 
 @njit(cache=True)
