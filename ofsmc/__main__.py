@@ -1,5 +1,5 @@
 """``python -m ofsmc`` runs the command line."""
 
-from ofsmc.cli import main
+from ofsmc.cli import run_console
 
-raise SystemExit(main())
+run_console()

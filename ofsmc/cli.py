@@ -905,6 +905,25 @@ class _Ticker:
 _TICKER = _Ticker()
 
 
+def run_console() -> None:
+    """The ``ofsmc`` command (and ``python -m ofsmc``): :func:`main`, then exit with its code.
+    An interrupted command (130, 143) leaves at once, after flushing its output: the work is
+    saved by then, and the interpreter's own shutdown after a handled interrupt could end the
+    process by SIGINT instead (seen 1 in 40 with cold kernels: exit −2 after "ofsmc:
+    interrupted"), which a caller would read as a kill, not an orderly stop."""
+    import os
+
+    code = main()
+    if code in (130, 143):
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError):
+                pass
+        os._exit(code)
+    raise SystemExit(code)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     from ofsmc._signals import exit_code, terminate_as_interrupt
 
