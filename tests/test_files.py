@@ -44,10 +44,12 @@ def test_a_write_killed_midway_leaves_no_tmp_after_the_next(tmp_path: Path):
     """SIGKILL cannot be caught: the writer's temporary file stays until the next write of the
     same file removes it (its name carries the dead writer's pid)."""
     target = tmp_path / "r.npz"
-    code = ("import sys, time; from ofsmc._files import atomic_write\n"
-            "def slow(fh):\n    fh.write(b'x'); print('writing', flush=True); time.sleep(600)\n"
+    # the writer blocks on its stdin (never written) until it is killed: no guessed time
+    code = ("import sys; from ofsmc._files import atomic_write\n"
+            "def slow(fh):\n    fh.write(b'x'); print('writing', flush=True); sys.stdin.read()\n"
             f"atomic_write({str(target)!r}, slow)")
-    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    proc = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE,
+                            stdout=subprocess.PIPE, text=True)
     assert proc.stdout.readline().strip() == "writing"
     assert len(list(tmp_path.glob(".r.npz.*.tmp"))) == 1
     proc.kill()

@@ -99,13 +99,21 @@ def _catches(pid: int, sig: int) -> bool:
     return False
 
 
-def _wait_until_caught(proc: subprocess.Popen, sig: int, timeout: float = 120.0) -> None:
-    """Wait (polling, with a deadline) until the child handles ``sig``: an event, not a time."""
+def _wait_until(event, what: str, timeout: float, poll: float = 0.005, alive=None) -> None:
+    """Poll ``event()`` until it holds, failing with ``what`` after ``timeout`` seconds (a
+    deadline for a loaded machine, never a guessed time: it returns as soon as the event
+    comes) or when the process ``alive`` ends first."""
     deadline = time.monotonic() + timeout
-    while not _catches(proc.pid, sig):
-        assert proc.poll() is None, "the child ended before it handled the signal"
-        assert time.monotonic() < deadline, f"the child never handled signal {sig}"
-        time.sleep(0.005)
+    while not event():
+        assert alive is None or alive.poll() is None, f"the child ended before {what}"
+        assert time.monotonic() < deadline, f"no {what} within {timeout} s"
+        time.sleep(poll)
+
+
+def _wait_until_caught(proc: subprocess.Popen, sig: int, timeout: float = 120.0) -> None:
+    """Wait until the child handles ``sig``: an event, not a time."""
+    _wait_until(lambda: _catches(proc.pid, sig), f"handler for signal {sig}", timeout,
+                alive=proc)
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
@@ -168,21 +176,21 @@ def test_no_worker_outlives_a_killed_bench(tmp_path: Path, warm_kernels):
                    "--noise", "0", "--duration", "2000", "--workers", "2", "--cache", "none"],
                   tmp_path)
     _started(proc)
-    deadline = time.time() + 300
+    _wait_until(lambda: len(_descendants(proc.pid)) >= 2, "start of the pool's two workers",
+                300.0, poll=0.1, alive=proc)  # the pool forks after the start
     workers = _descendants(proc.pid)
-    while len(workers) < 2 and time.time() < deadline:  # the pool forks after the start
-        time.sleep(0.1)
-        workers = _descendants(proc.pid)
-    assert len(workers) >= 2, "the pool's workers did not start"
     proc.kill()
     proc.communicate(timeout=30)
-    deadline = time.time() + 10
-    alive = workers
-    while alive and time.time() < deadline:
-        time.sleep(0.2)
-        alive = [w for w in alive if Path(f"/proc/{w}").exists()
-                 and "Z" not in Path(f"/proc/{w}/stat").read_text().rsplit(")", 1)[1][:3]]
-    assert alive == [], f"orphan workers {alive}"
+
+    def running(w: int) -> bool:
+        try:
+            return "Z" not in Path(f"/proc/{w}/stat").read_text().rsplit(")", 1)[1][:3]
+        except OSError:
+            return False
+
+    # they die with their parent (PDEATHSIG at once; the watchdog within 0.5 s)
+    _wait_until(lambda: not any(running(w) for w in workers), "end of the orphaned workers",
+                60.0, poll=0.1)
 
 
 def test_paper_interrupted_writes_no_claims(tmp_path: Path, warm_kernels):
