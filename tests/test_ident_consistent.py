@@ -36,7 +36,6 @@ def test_the_divergence_is_the_pseudo_inertias_and_its_derivatives_are_exact(arm
     for b in range(nb):
         s = slice(10 * b, 10 * b + 10)
         assert d[b] == pytest.approx(log_det_divergence(_J(x[s]), _J(prior[s])), rel=1e-10)
-    C._E = C._basis()
     inv0 = np.linalg.inv(C._J(prior, nb))
     _, g, H = C._regularizer(x, prior, nb, inv0, np.ones(0))
     h = 1e-6

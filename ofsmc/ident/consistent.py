@@ -24,6 +24,7 @@ the larger λ) predicts the held-out torques, and the λ of the smallest held-ou
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -43,8 +44,10 @@ PATH_RATIO = 2.0
 JOINT_FLOOR = {"viscous": 0.1, "coulomb": 0.1, "armature": 0.01}
 
 
+@functools.cache
 def _basis() -> FloatArray:
-    """``E_k = J(e_k)``, the pseudo-inertia of each unit parameter vector: (10, 4, 4)."""
+    """``E_k = J(e_k)``, the pseudo-inertia of each unit parameter vector: (10, 4, 4) (made
+    once)."""
     from ofsmc.robot.pseudo_inertia import pseudo_inertia
 
     E = np.zeros((10, 4, 4))
@@ -55,14 +58,8 @@ def _basis() -> FloatArray:
     return E
 
 
-_E = None
-
-
 def _J(x: FloatArray, nb: int) -> FloatArray:
-    global _E
-    if _E is None:
-        _E = _basis()
-    return np.einsum("bk,kij->bij", x[: 10 * nb].reshape(nb, 10), _E)
+    return np.einsum("bk,kij->bij", x[: 10 * nb].reshape(nb, 10), _basis())
 
 
 def divergences(x: FloatArray, prior: FloatArray, nb: int) -> FloatArray:
@@ -112,7 +109,7 @@ def _regularizer(x, prior, nb, inv0, s):
     """``(value, gradient, Hessian)`` of the bracket (:func:`_value`); ``None`` when a body of
     x is not physical. The gradient of d_ψ in π is ``tr((J⁰⁻¹ − J⁻¹) E_k)``, its Hessian
     ``tr(J⁻¹ E_k J⁻¹ E_l)`` (every body at once)."""
-    E = _E
+    E = _basis()
     n = x.size
     J = _J(x, nb)
     try:
@@ -165,9 +162,6 @@ def solve_regularized(H: FloatArray, b: FloatArray, c: float, prior: FloatArray,
     Raises:
         IdentificationError: the prior is not physical.
     """
-    global _E
-    if _E is None:
-        _E = _basis()
     J0 = _J(prior, nb)
     try:
         for j in J0:
