@@ -46,7 +46,7 @@ def _lock_option(text: str | None) -> tuple[str, ...] | None:
 
 
 def get_argument_parser() -> argparse.ArgumentParser:
-    from ofsmc.control.registry import CONTROLLERS
+    from ofsmc.control.registry import ADAPTATION_LAWS, CONTROLLERS
 
     parser = argparse.ArgumentParser(
         prog="ofsmc",
@@ -81,10 +81,11 @@ def get_argument_parser() -> argparse.ArgumentParser:
     p.add_argument("--counts-per-rev", type=int, help="encoder quantization")
     p.add_argument("--delay", type=int, help="measurement delay [samples]")
     p.add_argument("--seed", type=int, help="noise seed")
-    p.add_argument("--adaptation", choices=("gradient", "log-det"),
+    p.add_argument("--adaptation", choices=ADAPTATION_LAWS,
                    help="adaptation law of asmc/aofbsmc: gradient with the box projection (17), "
-                   "or log-det (every body stays physically consistent; params full, payload, "
-                   "masses)")
+                   "log-det (every body stays physically consistent; params full, payload, "
+                   "masses), or either with the prediction error of the filtered torque model "
+                   "(composite, composite-log-det)")
     p.add_argument("--reference", choices=("square", "sine", "minjerk", "exciting",
                                            "excitation"),
                    help="reference kind (exciting: a sum of sines per joint, persistently "

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from conftest import get_robot
 
-from ofsmc.control import ControllerSpec, make_controller
+from ofsmc.control import AdaptationConfig, ControllerSpec, make_controller
 from ofsmc.errors import MeasurementError
 from ofsmc.reference import FilteredSquareWave, MinimumJerk, Sinusoid
 
@@ -269,7 +269,7 @@ def test_the_layout_names_every_slot_and_sizes_the_buffers() -> None:
         ends[buf] = at + size
     assert ends["F"] == cs.F.size and ends["I"] == cs.I.size
     assert ends["X"] == cs.X.size and ends["W"] == cs.W.size and ends["out"] == cs.out_size
-    dims = {"n": n, "p": p, "m": 10 * n, "X": cs.X.size}
+    dims = {"n": n, "p": p, "m": 10 * n, "c": 0, "mc": 0, "X": cs.X.size}
     for buf, tab in (("X", S.X_SLOTS), ("W", S.W_SLOTS), ("out", S.OUT_SLOTS)):
         for name, shape in tab.items():
             k = getattr(S.SLOT, f"{buf}_{name}")
@@ -278,6 +278,12 @@ def test_the_layout_names_every_slot_and_sizes_the_buffers() -> None:
     assert c.law.tree.rot.shape == (n, 3, 3) and c.vel.Ad.shape == (2 * n, 2 * n)
     assert st.theta.shape == (p,) and o.theta.shape == (p,) and w.law.R.shape == (n, 3, 3)
     assert c.law.adapt.gamma.shape == (p,) and c.law.param.pi0.shape == (10 * n,)
+    assert c.law.pred.coef.size == 0 and w.law.pw.wf.shape == (n, 0)  # no prediction term
+    spec = ControllerSpec(name="aofbsmc", adaptation=AdaptationConfig(law="composite"))
+    cs = S.CompiledSample(make_controller(spec, robot, Sinusoid(7), 1e-3))
+    c, st, w, o = S.unpack(cs.F, cs.I, cs.X, cs.XI, cs.W, np.zeros(cs.out_size))
+    assert c.law.pred.coef.shape == (4,) and c.law.pred.weight.shape == (n,)
+    assert w.law.pst.gp.shape == (n, p + 1) and w.law.pw.yfp.shape == (n, 10 * n)
 
 
 def test_a_signals_mapping_kept_over_a_run_reads_each_step() -> None:

@@ -108,8 +108,8 @@ def _run(robot, dt, seconds=1.0, substeps=20):
 
 
 def test_the_filtered_model_predicts_the_filtered_torque_without_acceleration():
-    """Along a held-torque run, the true θ predicts τ_f to O(dt) (the signals p and h are
-    sampled and held; τ is held exactly): the error halves with the period."""
+    """Along a held-torque run, the true θ predicts τ_f to O(dt²) (τ is held exactly, p and h
+    are linear between samples in the filter's hold): the error quarters with the period."""
     robot = ofsmc.load_robot("two_link_planar", params="masses")
     errors = []
     for dt in (2e-3, 1e-3):
@@ -122,8 +122,8 @@ def test_the_filtered_model_predicts_the_filtered_torque_without_acceleration():
                                                                       tau_f)).max()))
                 size = max(size, float(np.abs(tau_f).max()))
         errors.append(worst / size)
-    assert errors[1] < 0.01
-    assert 0.35 < errors[1] / errors[0] < 0.65  # first order in dt
+    assert errors[1] < 1e-4
+    assert 0.15 < errors[1] / errors[0] < 0.35  # second order in dt
     # a wrong θ predicts worse, by far
     filt = PredictionFilter(robot, bandwidth=10.0, dt=1e-3)
     eps = [filt.prediction_error(0.5 * robot.theta, *filt.update(q, v, tau))

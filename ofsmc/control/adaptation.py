@@ -267,13 +267,27 @@ class AdaptationLaw(ABC):
 
     Attributes:
         gamma: Γ per parameter.
-        law: the law's name (``"gradient"``, ``"log-det"``).
+        law: the law's name (``"gradient"``, ``"log-det"``; with a prediction term
+            ``"composite"``, ``"composite-log-det"``).
+        prediction: the composite laws' :class:`~ofsmc.control.composite.PredictionTerm`
+            (``None``: the tracking term alone) — it adds ``−W_fᵀRε`` to ``g = YᵀS``.
     """
 
     law: str = ""
+    geometry: str = ""
 
-    def __init__(self, gamma: FloatArray) -> None:
+    def __init__(self, gamma: FloatArray, prediction=None) -> None:
         self.gamma = np.ascontiguousarray(gamma, dtype=float)
+        self.prediction = prediction
+        self.law = self.geometry if prediction is None else (
+            "composite" if self.geometry == "gradient" else f"composite-{self.geometry}")
+
+    def prediction_form(self, dt: float):
+        """The prediction term's compiled form at the period ``dt``
+        (:data:`~ofsmc.control.composite.NO_PREDICTION` without one)."""
+        from ofsmc.control.composite import NO_PREDICTION
+
+        return NO_PREDICTION if self.prediction is None else self.prediction.compiled(dt)
 
     @abstractmethod
     def compiled(self) -> AdaptArrays:
@@ -305,12 +319,14 @@ class GradientAdaptation(AdaptationLaw):
     Args:
         gamma: adaptation gain Γ (scalar or per parameter, > 0).
         projection: a :class:`SmoothProjection`, or ``None`` for the plain gradient law.
+        prediction: a :class:`~ofsmc.control.composite.PredictionTerm` for the composite law.
     """
 
-    law = "gradient"
+    geometry = "gradient"
 
-    def __init__(self, gamma: FloatArray, projection: SmoothProjection | None) -> None:
-        super().__init__(gamma)
+    def __init__(self, gamma: FloatArray, projection: SmoothProjection | None,
+                 prediction=None) -> None:
+        super().__init__(gamma, prediction)
         self.projection = projection
         self._arrays = (_unbounded(GRADIENT, self.gamma) if projection is None
                         else projection.arrays(self.gamma))
@@ -342,12 +358,16 @@ class LogDetAdaptation(AdaptationLaw):
     Args:
         gamma: Γ per parameter (as for the gradient law).
         blocks: ``(start, size)`` rows covering θ, size 10 (a body) or 1.
+        gain: the rate on each body's mass relative to the gradient law's at θ̂(0).
+        prediction: a :class:`~ofsmc.control.composite.PredictionTerm` for the composite
+            log-det law (its gradient joins ``YᵀS`` in G before the exponential map).
     """
 
-    law = "log-det"
+    geometry = "log-det"
 
-    def __init__(self, gamma: FloatArray, blocks: np.ndarray, gain: float = 3.0) -> None:
-        super().__init__(gamma)
+    def __init__(self, gamma: FloatArray, blocks: np.ndarray, gain: float = 3.0,
+                 prediction=None) -> None:
+        super().__init__(gamma, prediction)
         self.gain = float(gain)
         self.blocks = np.ascontiguousarray(blocks, dtype=np.int64).reshape(-1, 2)
         self.gamma_b = np.ones(self.blocks.shape[0])

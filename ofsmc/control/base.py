@@ -393,6 +393,7 @@ class Controller(ABC):
             sig["v_hat"] = v_hat
         tau_cmd = self._control(t, q_measured, q_use, v_use, qd, qd_d, qdd_d)
         tau = self.limit.apply(tau_cmd)
+        self._applied(tau)
         if observer is not None:
             if observer.needs_torque:
                 observer.input(tau)
@@ -401,6 +402,9 @@ class Controller(ABC):
         sig["tau_cmd"] = tau_cmd
         sig["tau"] = tau
         return tau
+
+    def _applied(self, tau: FloatArray) -> None:  # noqa: B027 - most laws keep no torque
+        """The Python paths' hook after the limit: ``tau`` is what the plant gets."""
 
     def lyapunov_spec(self):
         """``(λ, adaptation)`` of the Lyapunov function (20) this law decreases — the

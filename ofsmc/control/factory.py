@@ -12,7 +12,9 @@ from ofsmc._validation import FloatArray
 from ofsmc.control.base import Controller
 from ofsmc.control.computed_torque import ComputedTorqueController
 from ofsmc.control.registry import (
+    COMPOSITE_LAWS,
     CONTROLLERS,
+    LOG_DET_LAWS,
     REGISTRY,
     STATE_FEEDBACK,
     VELOCITY_SOURCES,
@@ -113,7 +115,8 @@ def spec_settings(spec: ControllerSpec) -> tuple[str, ...]:
     names one is refused rather than run without it (:func:`ofsmc.scenarios.base.build`).
 
     A group (``"gains"``) stands for all its fields; the adaptation's fields depend on its law
-    (the log-det law has no box; the gradient law has no ``log_det_gain``).
+    (the log-det laws have no box; the gradient laws have no ``log_det_gain``; only the
+    composite laws read ``prediction_bandwidth`` and ``prediction_weight``).
     """
     entry = controller_entry(spec.name)
     out = ["name", "theta_hat", "tau_max"]
@@ -145,7 +148,9 @@ def spec_settings(spec: ControllerSpec) -> tuple[str, ...]:
     if entry.adaptive:
         a = spec.adaptation
         out += ["adaptation.law", "adaptation.gamma"]
-        if a.law == "log-det":
+        if a.law in COMPOSITE_LAWS:
+            out += ["adaptation.prediction_bandwidth", "adaptation.prediction_weight"]
+        if a.law in LOG_DET_LAWS:
             out.append("adaptation.log_det_gain")
         else:
             out.append("adaptation.projection")

@@ -30,6 +30,7 @@ import numpy as np
 from numba import njit
 
 from ofsmc.control.adaptation import NO_ADAPTATION, AdaptArrays, adaptation_update
+from ofsmc.control.composite import NO_PREDICTION, Prediction, prediction_gradient
 from ofsmc.control.kernels import sliding_pre, smc_feedback
 from ofsmc.dynamics import tree as T
 from ofsmc.robot.params import COULOMB_VELOCITY
@@ -82,13 +83,15 @@ class Parameterization(NamedTuple):
 
 class LawConstants(NamedTuple):
     """One law's constants: its ``code``, the model's tree, gains, parameterization and
-    adaptation, the torque limit, output feedback, and the control period ``dt``."""
+    adaptation and its prediction term (the composite laws; :mod:`ofsmc.control.composite`),
+    the torque limit, output feedback, and the control period ``dt``."""
 
     code: int
     tree: Tree
     gains: Gains
     param: Parameterization
     adapt: AdaptArrays
+    pred: Prediction
     tau_max: np.ndarray
     limit: bool
     output_feedback: bool
@@ -98,7 +101,8 @@ class LawConstants(NamedTuple):
 class LawWork(NamedTuple):
     """The law's workspace: joint transforms ``R, Pm``; ``q̇_r, q̈_r``; π̂ and ``Y_fullᵀS``;
     the model torque; ``Yᵀ S`` and the next θ̂; the tree's pass workspace ``passes = (V, A,
-    F, X, w, t1, zero, nog)``."""
+    F, X, w, t1, zero, nog)``; the prediction term's state (views of the sample's scratch
+    state: a refused sample leaves it as it was) and workspace."""
 
     R: np.ndarray
     Pm: np.ndarray
@@ -110,19 +114,23 @@ class LawWork(NamedTuple):
     grad: np.ndarray
     new_theta: np.ndarray
     passes: tuple
+    pst: tuple
+    pw: tuple
 
 
 @dataclass(frozen=True)
 class LawForm:
     """What a controller hands over to the compiled sample: the law's ``code``, its
     ``gains`` (:class:`Gains` names), ``param`` (:class:`Parameterization` names), its
-    adaptation's compiled form and θ̂(0) (size 0 without θ)."""
+    adaptation's compiled form and θ̂(0) (size 0 without θ), and the composite laws'
+    prediction term (:data:`~ofsmc.control.composite.NO_PREDICTION` for the others)."""
 
     code: int
     gains: dict
     param: dict
     adapt: AdaptArrays
     theta0: np.ndarray
+    pred: Prediction = NO_PREDICTION
 
 
 def compressed_columns(P: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -243,4 +251,6 @@ def _sliding(lc, w, kin, qu, vh, qd, qd_d, qdd_d, theta, S, tau_cmd):
             else:
                 xx = ar[i]
             grad[pr.p_in + t_ * n + i] = xx * S[i]
+    if lc.pred.coef.size:  # composite: − W_fᵀ R ε joins Yᵀ S
+        prediction_gradient(kin, lc.tree.g, pr, vh, theta, lc.pred, w.pst, w.pw, grad)
     adaptation_update(theta, grad, lc.adapt, lc.dt, w.new_theta)

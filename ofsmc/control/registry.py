@@ -8,10 +8,16 @@ from dataclasses import dataclass
 
 from ofsmc.errors import ConfigError
 
-__all__ = ["CONTROLLERS", "REGISTRY", "STATE_FEEDBACK", "VELOCITY_SOURCES", "ControllerEntry",
-           "controller_entry"]
+__all__ = ["ADAPTATION_LAWS", "COMPOSITE_LAWS", "CONTROLLERS", "LOG_DET_LAWS", "REGISTRY",
+           "STATE_FEEDBACK", "VELOCITY_SOURCES", "ControllerEntry", "controller_entry"]
 
 VELOCITY_SOURCES = ("true", "difference", "levant", "linear")
+#: the adaptation laws of asmc/aofbsmc (:class:`~ofsmc.control.smc.AdaptationConfig`): the
+#: gradient law (16)–(17), the log-det law, and each with the prediction term
+ADAPTATION_LAWS = ("gradient", "log-det", "composite", "composite-log-det")
+#: the laws in the log-det geometry, and those with the prediction term
+LOG_DET_LAWS = ("log-det", "composite-log-det")
+COMPOSITE_LAWS = ("composite", "composite-log-det")
 
 
 @dataclass(frozen=True)

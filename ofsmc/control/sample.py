@@ -37,6 +37,12 @@ import numpy as np
 from numba import njit
 
 from ofsmc.control.adaptation import NO_ADAPTATION, AdaptArrays
+from ofsmc.control.composite import (
+    Prediction,
+    PredictionState,
+    PredictionWork,
+    prediction_torque,
+)
 from ofsmc.control.kernels import clip_into
 from ofsmc.control.law import (
     SLIDING,
@@ -65,9 +71,10 @@ __all__ = ["BAD_PERIOD", "BAD_Q", "BAD_TIME", "BAD_V", "NONFINITE", "SLOT", "TIM
            "unpack"]
 
 # ---------------------------------------------------------------------- the named layout
-# a slot's shape from the dimensions: n joints, p parameters, m = π's size; "*" sized by what
+# a slot's shape from the dimensions: n joints, p parameters, m = π's size, and for the
+# composite laws' prediction term c = p + 1 and mc = m (both 0 without it); "*" sized by what
 # the part hands over (checked against nothing but itself)
-_N, _P, _M = "n", "p", "m"
+_N, _P, _M, _C, _MC = "n", "p", "m", "c", "mc"
 #: float constants
 F_SLOTS = {
     "axis": (_N, 3), "rot": (_N, 3, 3), "pos": (_N, 3), "g": (3,),                  # tree
@@ -79,7 +86,7 @@ F_SLOTS = {
     "Ad": (2, _N, 2, _N), "Bd": (2, _N, _N), "Fd": (2, _N, _N), "k0": (_N,), "k1": (_N,),
     "o_axis": (_N, 3), "o_rot": (_N, 3, 3), "o_pos": (_N, 3), "o_g": (3,), "o_pi": "*",
     "o_arm": (_N,),                                                                 # velocity
-    "ref": "*",
+    "ref": "*", "p_coef": "*", "p_weight": "*",                                    # composite
     "scalars": (2,),
 }
 #: the float scalars (slot ``scalars`` of F)
@@ -92,7 +99,8 @@ I_SCALARS = ("n", "p", "m", "p_in", "law", "adapt", "limit", "output_feedback", 
              "substeps", "ref")
 #: the float state
 X_SLOTS = {"t": (2,), "theta": (_P,), "x": (2, _N), "held": (2, _N), "prev": (_N,),
-           "z0": (_N,), "z1": (_N,), "vd0": (_N,)}
+           "z0": (_N,), "z1": (_N,), "vd0": (_N,),
+           "p_gp": (_N, _C), "p_gh": (_N, _C), "p_tau": (_N,), "p_ready": (1,)}
 #: the flags: committed, then their scratch copy
 XI_FLAGS = ("started", "f_ready", "stepped")
 #: the workspace (``Xs``: the state's scratch copy)
@@ -105,6 +113,9 @@ W_SLOTS = {
     "aR": (_N, 3, 3), "aP": (_N, 3), "aV": (_N, 6), "aC": (_N, 6), "aPa": (_N, 6),
     "aU": (_N, 6), "aIA": (_N, 6, 6), "aX": (_N, 6, 6), "aD": (_N,), "au": (_N,),
     "aIa": (6, 6), "atmp": (6, 6), "apa": (6,), "aAcc": (_N, 6),
+    # the composite laws' prediction term
+    "p_yfp": (_N, _MC), "p_yfh": (_N, _MC), "p_yp": (_N, _C), "p_yh": (_N, _C),
+    "p_wf": (_N, _C), "p_eps": (_N,),
 }
 #: the sample's signals
 OUT_SLOTS = {"tau": (_N,), "tau_cmd": (_N,), "S": (_N,), "q_d": (_N,), "qd_d": (_N,),
@@ -205,7 +216,8 @@ def unpack(F, I, X, XI, W, out):
                         _v(F, I, SLOT.F_hi), _v(F, I, SLOT.F_inv_delta),
                         _v(F, I, SLOT.F_floor), _v(F, I, SLOT.F_ceil),
                         _v(I, I, SLOT.I_blocks).reshape((-1, 2)), _v(F, I, SLOT.F_gamma_b))
-    law = LawConstants(si[IS.law], tree, gains, param, adapt, _v(F, I, SLOT.F_tau_max),
+    pred = Prediction(_v(F, I, SLOT.F_p_coef), _v(F, I, SLOT.F_p_weight))
+    law = LawConstants(si[IS.law], tree, gains, param, adapt, pred, _v(F, I, SLOT.F_tau_max),
                        si[IS.limit] != 0, si[IS.output_feedback] != 0, sf[FS.dt])
     vel = VelocityConstants(si[IS.vel], _v(F, I, SLOT.F_Ad).reshape((2 * n, 2 * n)),
                             _v(F, I, SLOT.F_Bd).reshape((2 * n, n)),
@@ -220,10 +232,20 @@ def unpack(F, I, X, XI, W, out):
               _v(W, I, SLOT.W_F).reshape((n, 6)), _v(W, I, SLOT.W_Xp).reshape((n, 6)),
               _v(W, I, SLOT.W_w), _v(W, I, SLOT.W_t1), _v(W, I, SLOT.W_zero),
               _v(W, I, SLOT.W_nog))
+    pc = _v(W, I, SLOT.W_p_yp).size // n
+    pm = _v(W, I, SLOT.W_p_yfp).size // n
+    pst = PredictionState(_v(Xs, I, SLOT.X_p_gp).reshape((n, pc)),
+                          _v(Xs, I, SLOT.X_p_gh).reshape((n, pc)), _v(Xs, I, SLOT.X_p_tau),
+                          _v(Xs, I, SLOT.X_p_ready))
+    pw = PredictionWork(_v(W, I, SLOT.W_p_yfp).reshape((n, pm)),
+                        _v(W, I, SLOT.W_p_yfh).reshape((n, pm)),
+                        _v(W, I, SLOT.W_p_yp).reshape((n, pc)),
+                        _v(W, I, SLOT.W_p_yh).reshape((n, pc)),
+                        _v(W, I, SLOT.W_p_wf).reshape((n, pc)), _v(W, I, SLOT.W_p_eps))
     lw = LawWork(_v(W, I, SLOT.W_R).reshape((n, 3, 3)), _v(W, I, SLOT.W_Pm).reshape((n, 3)),
                  _v(W, I, SLOT.W_vr), _v(W, I, SLOT.W_ar), _v(W, I, SLOT.W_pi_hat),
                  _v(W, I, SLOT.W_gfull), _v(W, I, SLOT.W_model_tau), _v(W, I, SLOT.W_grad),
-                 _v(W, I, SLOT.W_new_theta), passes)
+                 _v(W, I, SLOT.W_new_theta), passes, pst, pw)
     work = Work(lw, _v(W, I, SLOT.W_x_out), _v(W, I, SLOT.W_e1), W)
     o = Out(_v(out, I, SLOT.out_tau), _v(out, I, SLOT.out_tau_cmd), _v(out, I, SLOT.out_S),
             _v(out, I, SLOT.out_q_d), _v(out, I, SLOT.out_qd_d), _v(out, I, SLOT.out_qdd_d),
@@ -291,6 +313,8 @@ def control_sample(t, period, qm, vm, lim, ref_given, c, s, w, o):
     else:
         for i in range(n):
             o.tau[i] = o.tau_cmd[i]
+    if lc.pred.coef.size:  # the composite laws' torque filter: the torque applied, held
+        prediction_torque(lc.pred, w.law.pst, o.tau)
     if c.vel.code == MODEL_BASED:  # (26): its model's acceleration under τ, held a sample
         _model_acceleration(c.F, c.I, w.W, o, s.vel.held[n:])
         flags[FLAG.f_ready] = 1
@@ -404,7 +428,8 @@ class CompiledSample:
                   "Fd": va.get("Fd", z2), "k0": va.get("k0", z), "k1": va.get("k1", z),
                   "o_axis": model[2], "o_rot": model[3], "o_pos": model[4], "o_g": model[5],
                   "o_pi": va.get("pi", np.zeros(0)), "o_arm": va.get("armature", z),
-                  "ref": ref, "scalars": [controller.dt, float(va.get("h", 0.0))]}
+                  "ref": ref, "p_coef": form.pred.coef, "p_weight": form.pred.weight,
+                  "scalars": [controller.dt, float(va.get("h", 0.0))]}
         scalars = {"n": n, "p": p, "m": pr["pi0"].size, "p_in": pr["p_in"], "law": form.code,
                    "adapt": ad.law, "limit": controller.limit.active,
                    "output_feedback": controller.output_feedback, "vel": vform.code,
@@ -412,7 +437,9 @@ class CompiledSample:
         ints = {"parent": tree.parent, "kind": tree.kind, "ptr": pr["ptr"], "row": pr["row"],
                 "terms": pr["terms"], "blocks": ad.blocks, "o_parent": model[0],
                 "o_kind": model[1], "scalars": [scalars[k] for k in I_SCALARS]}
-        dims = {"n": n, "p": p, "m": pr["pi0"].size}
+        composite = form.pred.coef.size > 0
+        dims = {"n": n, "p": p, "m": pr["pi0"].size, "c": p + 1 if composite else 0,
+                "mc": pr["pi0"].size if composite else 0}
         dims["X"] = sum(_size(shape, dims) for shape in X_SLOTS.values())
         fparts = _pack("F", F_SLOTS, floats, dims, float)
         iparts = _pack("I", I_SLOTS, ints, dims, np.int64)
@@ -451,6 +478,28 @@ class CompiledSample:
     def state_view(self, name: str) -> np.ndarray:
         """A named slot of the committed state (``theta``, ``x``, ``held``, ...)."""
         return self.X[self._slices[f"X_{name}"]]
+
+    def scratch_view(self, name: str) -> np.ndarray:
+        """A named slot of the state's scratch copy (what the law alone works on)."""
+        return self.W[self._slices["W_Xs"]][self._slices[f"X_{name}"]]
+
+    def load_prediction(self, state) -> None:
+        """The ``"kernels"`` step's composite filter state into the scratch state
+        (``None``: not started), as ``(gp, gh, tau_f)`` of
+        :func:`~ofsmc.robot.momentum.filter_sample`."""
+        if state is None:
+            self.scratch_view("p_ready")[:] = 0.0
+            return
+        for name, x in zip(("p_gp", "p_gh", "p_tau"), state, strict=True):
+            self.scratch_view(name)[:] = x.ravel()
+        self.scratch_view("p_ready")[:] = 1.0
+
+    def saved_prediction(self) -> tuple:
+        """The scratch state's composite filter as new arrays ``(gp, gh, tau_f)``."""
+        n = self.n
+        return (self.scratch_view("p_gp").reshape(n, -1).copy(),
+                self.scratch_view("p_gh").reshape(n, -1).copy(),
+                self.scratch_view("p_tau").copy())
 
     def work_view(self, name: str) -> np.ndarray:
         """A named slot of the workspace (``new_theta``, ...)."""

@@ -31,17 +31,21 @@ from ofsmc.control.adaptation import (
     SmoothProjection,
 )
 from ofsmc.control.base import Controller
+from ofsmc.control.registry import ADAPTATION_LAWS, COMPOSITE_LAWS, LOG_DET_LAWS
 from ofsmc.errors import ConfigError
 from ofsmc.observers.base import Observer
 from ofsmc.reference import Reference
 
-__all__ = ["ADAPTATION_LAWS", "AdaptationConfig", "SMCGains", "SlidingModeController",
+#: the composite laws' default filter λ_f [rad/s] and weight ρ (measured: see
+#: docs/composite.md)
+PREDICTION_BANDWIDTH, PREDICTION_WEIGHT = 10.0, 1.0
+
+__all__ = ["AdaptationConfig", "SMCGains", "SlidingModeController",
            "log_det_blocks"]
 
-ADAPTATION_LAWS = ("gradient", "log-det")
 
 
-def log_det_blocks(parameterization, p: int) -> np.ndarray:
+def log_det_blocks(parameterization, p: int, law: str = "log-det") -> np.ndarray:
     """The log-det law's blocks of θ: ``(start, 10)`` per body for ``full`` and ``payload``,
     ``(i, 1)`` per mass scale for ``masses``, then ``(j, 1)`` per joint term.
 
@@ -51,7 +55,7 @@ def log_det_blocks(parameterization, p: int) -> np.ndarray:
     par = parameterization
     kind = getattr(par, "kind", None)
     if kind not in ("full", "payload", "masses"):
-        raise ConfigError(f"adaptation law 'log-det' needs params full, payload or masses (a "
+        raise ConfigError(f"adaptation law {law!r} needs params full, payload or masses (a "
                           f"body's parameters, or its mass scale); {kind!r} mixes bodies")
     size = 10 if kind in ("full", "payload") else 1
     blocks = [(s0, size) for s0 in range(0, par.inertial_size, size)]
@@ -111,8 +115,15 @@ class AdaptationConfig:
             body's pseudo-inertia stays positive definite, every mass scale, friction and
             armature positive; no box) — for ``params="full"``, ``"payload"`` and
             ``"masses"``.
-        log_det_gain: the log-det law's rate relative to the gradient law's on each body's
+            ``"composite"`` and ``"composite-log-det"`` add the prediction term of the filtered
+            torque model to either (:mod:`ofsmc.control.composite`; Slotine & Li 1989).
+        log_det_gain: the log-det laws' rate relative to the gradient law's on each body's
             mass at θ̂(0) (:class:`~ofsmc.control.adaptation.LogDetAdaptation`).
+        prediction_bandwidth: the composite laws' filter λ_f [rad/s] of ``W(s) = λ_f/(s +
+            λ_f)``.
+        prediction_weight: the composite laws' ρ (scalar or per joint, > 0): ``R = ρ 𝒦⁻¹``,
+            the prediction error weighed as the velocity error the feedback gain 𝒦 would
+            leave.
     """
 
     gamma: float | tuple[float, ...] = 10.0
@@ -122,6 +133,8 @@ class AdaptationConfig:
     projection: bool = True
     law: str = "gradient"
     log_det_gain: float = 3.0
+    prediction_bandwidth: float = PREDICTION_BANDWIDTH
+    prediction_weight: float | tuple[float, ...] = PREDICTION_WEIGHT
 
     def __post_init__(self) -> None:
         if self.law not in ADAPTATION_LAWS:
@@ -130,6 +143,8 @@ class AdaptationConfig:
         require_positive("gamma", self.gamma)
         require_positive("delta", self.delta)
         require_positive("log_det_gain", self.log_det_gain)
+        require_positive("prediction_bandwidth", self.prediction_bandwidth)
+        require_positive("prediction_weight", self.prediction_weight)
         lo, hi = as_numbers("lower", self.lower), as_numbers("upper", self.upper)
         if lo.ndim > 1 or hi.ndim > 1 or (lo.size > 1 and hi.size > 1 and lo.size != hi.size):
             raise ConfigError(f"projection bounds lower={self.lower} and upper={self.upper}: "
@@ -139,10 +154,23 @@ class AdaptationConfig:
                 f"projection bounds lower={self.lower} and upper={self.upper} must satisfy a < b"
             )
 
-    def build(self, p: int, parameterization=None) -> AdaptationLaw:
+    def build(self, p: int, parameterization=None, k_feedback=None) -> AdaptationLaw:
+        """The law on ``p`` parameters; the composite laws need the feedback gain 𝒦 (per
+        joint) for their weight ``R = ρ 𝒦⁻¹``."""
         gamma = broadcast_vector("gamma", self.gamma, p)
-        if self.law == "log-det":
-            return LogDetAdaptation(gamma, log_det_blocks(parameterization, p), self.log_det_gain)
+        prediction = None
+        if self.law in COMPOSITE_LAWS:
+            from ofsmc.control.composite import PredictionTerm
+
+            if k_feedback is None:
+                raise ConfigError(f"adaptation law {self.law!r} weighs its prediction error by "
+                                  "the feedback gain: build it with k_feedback")
+            kfb = np.asarray(k_feedback, dtype=float)
+            rho = broadcast_vector("prediction_weight", self.prediction_weight, kfb.size)
+            prediction = PredictionTerm(self.prediction_bandwidth, rho / kfb)
+        if self.law in LOG_DET_LAWS:
+            return LogDetAdaptation(gamma, log_det_blocks(parameterization, p, self.law),
+                                    self.log_det_gain, prediction)
         proj = None
         if self.projection:
             proj = SmoothProjection(
@@ -150,7 +178,7 @@ class AdaptationConfig:
                 broadcast_vector("upper", self.upper, p),
                 broadcast_vector("delta", self.delta, p),
             )
-        return GradientAdaptation(gamma, proj)
+        return GradientAdaptation(gamma, proj, prediction)
 
 
 class SlidingModeController(Controller):
@@ -186,7 +214,7 @@ class SlidingModeController(Controller):
             robot.theta.copy() if theta_hat is None else as_vector("theta_hat", theta_hat, p)
         )
         self.adaptation_config = adaptation
-        self.adaptation = (adaptation.build(p, robot.parameterization)
+        self.adaptation = (adaptation.build(p, robot.parameterization, self._kfb)
                            if adaptation is not None else None)
         if self.adaptation is not None:
             self.adaptation.start(self.theta0)
@@ -198,6 +226,7 @@ class SlidingModeController(Controller):
     def reset(self, q0: FloatArray, v0: FloatArray | None = None, t0: float = 0.0) -> None:
         self.__dict__.pop("_rt", None)
         self.theta_hat = self.theta0.copy()
+        self._prediction_state = None  # the Python paths' filter (the compiled one: its own)
         super().reset(q0, v0, t0)
 
     def _theta_start(self) -> FloatArray:
@@ -218,7 +247,11 @@ class SlidingModeController(Controller):
                  "inv_phi": self._inv_phi}
         adapt = (no_adaptation(self.theta0.size) if self.adaptation is None
                  else self.adaptation.compiled())
-        return LawForm(SLIDING, gains, parameter_arrays(self.robot), adapt, self.theta0)
+        from ofsmc.control.composite import NO_PREDICTION
+
+        pred = (NO_PREDICTION if self.adaptation is None
+                else self.adaptation.prediction_form(self.dt))
+        return LawForm(SLIDING, gains, parameter_arrays(self.robot), adapt, self.theta0, pred)
 
     @property
     def theta_hat(self) -> FloatArray:
@@ -266,8 +299,13 @@ class SlidingModeController(Controller):
             out = np.zeros(law.out_size)
             law.signal(out, "q_d")[:], law.signal(out, "qd_d")[:] = qd, qd_d
             law.signal(out, "qdd_d")[:] = qdd_d
+            composite = self._composite()
+            if composite:  # its filter's state into the scratch state the law works on
+                law.load_prediction(self._prediction_state)
             law_kernel(law.F, law.I, law.X, law.XI, law.W, out, q_meas, q, v,
                        np.ascontiguousarray(self.theta_hat, dtype=float))
+            if composite:
+                self._prediction_state = law.saved_prediction()
             sig = self.signals
             sig["S"] = law.signal(out, "S").copy()
             sig["theta_hat"] = self.theta_hat
@@ -284,6 +322,28 @@ class SlidingModeController(Controller):
         sig = self.signals
         sig["S"] = S
         sig["theta_hat"] = theta
-        if self.adaptation is not None:
+        if self._composite():  # the reference: Pinocchio's regressors, the NumPy filter
+            from ofsmc.robot.momentum import filter_sample, regressors
+
+            pred = self.adaptation.prediction
+            coef = pred.compiled(self.dt).coef
+            yp, yh = regressors(robot, q_meas, v, known=True)
+            w_f, tau_f, st = filter_sample(self._prediction_state, yp, yh, coef)
+            eps = tau_f - w_f @ np.append(theta, 1.0)
+            self._prediction_state = st
+            g = Y.T @ S - w_f[:, :-1].T @ (pred.weight * eps)
+            self.theta_hat = self.adaptation.step_g(theta, g, self.dt)
+        elif self.adaptation is not None:
             self.theta_hat = self.adaptation.step(theta, Y, S, self.dt)
         return tau
+
+    def _composite(self) -> bool:
+        return self.adaptation is not None and self.adaptation.prediction is not None
+
+    def _applied(self, tau: FloatArray) -> None:
+        """The Python paths' torque filter: the applied (clipped) torque, held."""
+        if self._composite() and self._prediction_state is not None:
+            from ofsmc.robot.momentum import filter_torque
+
+            a = self.adaptation.prediction.compiled(self.dt).coef[0]
+            self._prediction_state = filter_torque(self._prediction_state, tau, a)

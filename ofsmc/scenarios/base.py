@@ -422,9 +422,9 @@ def check_settings(scn: Scenario) -> None:
             if not _covers(rest, settings):
                 a = spec.adaptation
                 if rest.startswith("adaptation.") and _covers("adaptation", settings):
-                    why = f"the {a.law} law" + (" without projection" if a.law == "gradient"
-                                                and not a.projection and rest != "adaptation."
-                                                "log_det_gain" else "") + " does not use it"
+                    box = rest in ("adaptation.lower", "adaptation.upper", "adaptation.delta")
+                    why = f"the {a.law} law" + (" without projection" if box and a.law in (
+                        "gradient", "composite") else "") + " does not use it"
                 elif spec.entry.state_feedback and rest.split(".")[0] in ("levant", "observer"):
                     why = f"{spec.name} with velocity={spec.velocity} does not use it"
                 else:
