@@ -122,7 +122,7 @@ def test_the_filtered_model_predicts_the_filtered_torque_without_acceleration():
                                                                       tau_f)).max()))
                 size = max(size, float(np.abs(tau_f).max()))
         errors.append(worst / size)
-    assert errors[1] < 1e-4
+    assert errors[1] < 1e-6
     assert 0.15 < errors[1] / errors[0] < 0.35  # second order in dt
     # a wrong θ predicts worse, by far
     filt = PredictionFilter(robot, bandwidth=10.0, dt=1e-3)

@@ -124,7 +124,7 @@ def prediction_gradient(kin, g, pr, v, theta, pred, st, pw, grad):
             st.tau_f[i] = 0.0
             for c in range(p + 1):
                 gp[i, c] = (1.0 - b1) * yp[i, c]
-                gh[i, c] = 0.0
+                gh[i, c] = -b1 * yh[i, c]
         st.ready[0] = 1.0
     for i in range(n):
         acc = st.tau_f[i]

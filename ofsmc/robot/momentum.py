@@ -144,7 +144,7 @@ def filter_sample(state, yp: FloatArray, yh: FloatArray, coef) -> tuple:
     applied torque (:func:`filter_torque`)."""
     a, b0, b1, lam = coef
     if state is None:
-        state = ((1.0 - b1) * yp, np.zeros_like(yh), np.zeros(yp.shape[0]))
+        state = ((1.0 - b1) * yp, -b1 * yh, np.zeros(yp.shape[0]))  # F_p = Y_p, F_h = 0
     gp, gh, tau_f = state
     fp, fh = gp + b1 * yp, gh + b1 * yh
     w_f = lam * (yp - fp) + fh
