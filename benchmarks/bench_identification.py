@@ -71,18 +71,10 @@ def torque_rms(robot: str) -> np.ndarray:
 
 def wrong_prior(pi: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     """Every body's mass and inertia about its centre of mass scaled by 1 ± 0.3."""
-    out = pi.copy()
-    for b in range(pi.size // 10):
-        p = pi[10 * b:10 * b + 10]
-        m, c = p[0], p[1:4] / p[0]
-        io = np.array([[p[4], p[5], p[7]], [p[5], p[6], p[8]], [p[7], p[8], p[9]]])
-        ic = io - m * (c @ c * np.eye(3) - np.outer(c, c))
-        fm, fi = 1 + PRIOR_ERROR * rng.choice([-1.0, 1.0], size=2)
-        m2, ic2 = fm * m, fi * ic
-        io2 = ic2 + m2 * (c @ c * np.eye(3) - np.outer(c, c))
-        out[10 * b:10 * b + 10] = [m2, *(m2 * c), io2[0, 0], io2[0, 1], io2[1, 1], io2[0, 2],
-                                   io2[1, 2], io2[2, 2]]
-    return out
+    from ofsmc.robot.pseudo_inertia import scaled_bodies
+
+    f = 1 + PRIOR_ERROR * rng.choice([-1.0, 1.0], size=(pi.size // 10, 2))
+    return scaled_bodies(pi, f[:, 0], f[:, 1])
 
 
 def one_seed(robot_name: str, seed: int, sigma_tau: np.ndarray, weight=None) -> dict:

@@ -180,6 +180,9 @@ def get_argument_parser() -> argparse.ArgumentParser:
     p.add_argument("--mismatch", default="0.5", help="θ̂(0)/θ factors (comma-separated; "
                    "default 0.5: every model starts at half the true parameters)")
     p.add_argument("--payload", default="0", help="payloads on the last link [kg]")
+    p.add_argument("--adaptation", default=None, metavar="LAWS",
+                   help="adaptation laws of the adaptive rows, comma-separated (one row per "
+                   f"law): {', '.join(ADAPTATION_LAWS)}; default each controller's own")
     p.add_argument("--duration", type=float, default=8.0, help="[s] per run (default 8)")
     p.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
     p.add_argument("--executor", default="local", choices=("local", "dask"))
@@ -746,7 +749,9 @@ def cmd_bench(args: argparse.Namespace) -> int:
                      armature=args.armature, repair_inertia=args.repair_inertia,
                      path=args.path or "auto",
                      plants=tuple(x.lower() for x in _names("plants",
-                                                            args.plants or "pinocchio")))
+                                                            args.plants or "pinocchio")),
+                     adaptation=(None if args.adaptation is None
+                                 else _names("adaptation", args.adaptation)))
     if args.scheduler:
         from ofsmc.bench.executors import check_address
 

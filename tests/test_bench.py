@@ -95,6 +95,27 @@ def test_cli_velocity_applies_to_state_feedback(capsys) -> None:
         "asmc:levant", "aofbsmc"]
 
 
+def test_the_adaptation_laws_multiply_the_adaptive_rows_only(capsys) -> None:
+    """--adaptation gradient,composite-log-det: two rows of aofbsmc (each its law, which the
+    run used: the rows differ), one of smc (no law); the law is in the cache key."""
+    rows = make_rows(["two_link_planar"], ["smc", "aofbsmc"],
+                     adaptation=["gradient", "composite-log-det"])
+    assert [(r.controller, r.adaptation) for r in rows] == [
+        ("smc", None), ("aofbsmc", "gradient"), ("aofbsmc", "composite-log-det")]
+    assert len({r.key() for r in rows}) == 3
+    code = main(["bench", "--robots", "two_link_planar", "--controllers", "smc,aofbsmc",
+                 "--adaptation", "gradient,composite-log-det", "--duration", "0.3", "--noise", "0",
+                 "--cache", "none", "--json"])
+    assert code == 0
+    table = json.loads(capsys.readouterr().out)
+    assert [r["adaptation"] for r in table] == [None, "gradient", "composite-log-det"]
+    assert table[1]["rms_error"] != table[2]["rms_error"]
+    with pytest.raises(ConfigError, match="none of the controllers smc, ct adapts"):
+        make_rows(["ur5"], ["smc", "ct"], adaptation=["composite"])
+    with pytest.raises(ConfigError, match="'natural' is unknown"):
+        make_rows(["ur5"], ["asmc"], adaptation=["natural"])
+
+
 def test_cli_prints_a_table(tmp_path: Path, capsys) -> None:
     assert main(["bench", "--robots", "two_link_planar", "--controllers", "ct",
                  "--duration", "0.2", "--cache", "none"]) == 0

@@ -202,16 +202,19 @@ def test_the_readme_runs(robot) -> None:
             assert max(m_log["rms_error_after"]) <= 1.1 * max(m_grad["rms_error_after"])
 
 
-def test_run_json_reports_the_consistency(tmp_path) -> None:
+@pytest.mark.parametrize("law", ["log-det", "composite-log-det"])
+def test_run_json_reports_the_consistency(law, tmp_path) -> None:
     out = subprocess.run(
         [sys.executable, "-m", "ofsmc", "run", "--robot", "ur5", "--controller", "asmc",
-         "--params", "full", "--adaptation", "log-det", "--reference", "exciting",
+         "--params", "full", "--adaptation", law, "--reference", "exciting",
          "--duration", "0.5", "--set", "theta_hat_guess=box", "--json",
          "--out", str(tmp_path / "r.npz"), "--plot", str(tmp_path / "r.png")],
         capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
     d = json.loads(out.stdout)
     assert d["nonphysical_samples"] == 0 and d["min_pseudo_inertia_eig"] > 0
+    assert 0.4 < d["base_error_start"] < 0.6 and d["base_error_end"] < d["base_error_start"]
+    assert d["prediction_error_end"] < d["prediction_error_start"]
     from ofsmc.sim import load_result
 
     res = load_result(tmp_path / "r.npz")

@@ -7,7 +7,10 @@ scaling as ``ofsmc run``, :mod:`ofsmc.scenarios.defaults`).
 - noise level L: σ_q = L · 1e-3 rad and σ_τ,i = L · 0.5 N·m · τ_max,i / 300 N·m, i.e. the paper's
   noise with the input noise scaled to each joint's effort limit (the paper's 300 N·m);
 - mismatch f: the controller starts from θ̂(0) = f · θ (the fixed model of smc/ct is f · θ);
-- payload m: m kg added at the centre of mass of the plant's last body (unknown to the model).
+- payload m: m kg added at the centre of mass of the plant's last body (unknown to the model);
+- adaptation: the law of the adaptive rows (asmc, aofbsmc; ``gradient``, ``log-det``,
+  ``composite``, ``composite-log-det``) — one row per law for each adaptive controller, none
+  for the others (their column shows ``—``).
 """
 
 from __future__ import annotations
@@ -82,12 +85,22 @@ class BenchRow:
     repair_inertia: bool = False
     path: str = "auto"
     plant: str = "pinocchio"
+    adaptation: str | None = None
 
     def __post_init__(self) -> None:
+        from ofsmc.control.registry import ADAPTATION_LAWS, REGISTRY
         from ofsmc.sim.loop import PATHS
         from ofsmc.sim.mujoco_plant import ENGINES
 
-        parse_controller(self.controller)
+        name, _ = parse_controller(self.controller)
+        entry = REGISTRY[name]
+        if self.adaptation is not None:
+            if not entry.adaptive or entry.family == "smo":
+                raise ConfigError(f"adaptation={self.adaptation!r}: {name} does not adapt by "
+                                  "(16); the laws apply to asmc and aofbsmc")
+            if self.adaptation not in ADAPTATION_LAWS:
+                raise ConfigError(f"adaptation law {self.adaptation!r} is unknown; expected one "
+                                  f"of {', '.join(ADAPTATION_LAWS)}")
         if self.path not in PATHS:
             raise ConfigError(f"path={self.path!r} must be one of {', '.join(PATHS)}")
         if self.plant not in ENGINES:
@@ -178,10 +191,27 @@ def make_rows(robots, controllers, *, seeds: int = 1, noise=(0.0,), mismatch=(1.
               payload=(0.0,), duration: float = 8.0, dt: float = 1e-3,
               lock: tuple[str, ...] | None = None, friction: bool = False,
               armature: bool = False, repair_inertia: bool = False,
-              path: str = "auto", plants=("pinocchio",)) -> list[BenchRow]:
+              path: str = "auto", plants=("pinocchio",), adaptation=None) -> list[BenchRow]:
     """The full product, robot-major, after checking every robot name (and that MuJoCo is
-    installed when a row needs it)."""
+    installed when a row needs it). ``adaptation`` (laws) multiplies the adaptive
+    controllers' rows; ``None`` leaves each its default law. Laws given with no adaptive
+    controller to apply to are refused."""
+    from ofsmc.control.registry import ADAPTATION_LAWS, REGISTRY
     from ofsmc.robot.sources import known_robots
+
+    laws: dict[str, tuple] = {}
+    for c in controllers:
+        entry = REGISTRY[parse_controller(c)[0]]
+        laws[c] = ((None,) if adaptation is None or not entry.adaptive
+                   or entry.family == "smo" else tuple(adaptation))
+    if adaptation is not None:
+        for law in adaptation:
+            if law not in ADAPTATION_LAWS:
+                raise ConfigError(f"adaptation law {law!r} is unknown; expected one of "
+                                  f"{', '.join(ADAPTATION_LAWS)}")
+        if all(v == (None,) for v in laws.values()):
+            raise ConfigError(f"adaptation {','.join(adaptation)}: none of the controllers "
+                              f"{', '.join(controllers)} adapts by (16) (asmc, aofbsmc)")
 
     if "mujoco" in plants:
         from ofsmc.sim.mujoco_plant import _import_mujoco
@@ -194,9 +224,9 @@ def make_rows(robots, controllers, *, seeds: int = 1, noise=(0.0,), mismatch=(1.
             raise ConfigError(f"unknown robot {robot!r}; expected one of "
                               f"{', '.join(known_robots())} or a URDF path")
     return [BenchRow(r, c, s, float(n), float(m), float(p), duration, dt, lock, friction,
-                     armature, repair_inertia, path, e)
-            for r in robots for e in plants for c in controllers for n in noise
-            for m in mismatch for p in payload for s in range(seeds)]
+                     armature, repair_inertia, path, e, a)
+            for r in robots for e in plants for c in controllers for a in laws[c]
+            for n in noise for m in mismatch for p in payload for s in range(seeds)]
 
 
 def _scenario(row: BenchRow, *, limits: bool = True):
@@ -208,6 +238,10 @@ def _scenario(row: BenchRow, *, limits: bool = True):
     scn = dataclasses.replace(scn, lock=row.lock, friction=row.friction, armature=row.armature,
                               repair_inertia=row.repair_inertia)
     spec = scn.controller
+    if row.adaptation is not None:
+        spec = dataclasses.replace(spec, adaptation=dataclasses.replace(spec.adaptation,
+                                                                        law=row.adaptation))
+        scn = dataclasses.replace(scn, fixed=(*scn.fixed, "controller.adaptation.law"))
     if row.mismatch != 1.0:
         scn = dataclasses.replace(scn, theta_hat_factor=row.mismatch)
     elif spec.entry.adaptive and row.robot == "two_link_planar":
@@ -285,7 +319,7 @@ def _table_row(row: BenchRow, result, wall: float) -> dict[str, Any]:
 
 TABLE_COLUMNS = (
     ("robot", "robot", "{}"), ("plant", "plant", "{}"), ("controller", "controller", "{}"),
-    ("seed", "seed", "{}"),
+    ("adaptation", "adaptation", "{}"), ("seed", "seed", "{}"),
     ("noise", "noise", "{:g}"), ("θ̂/θ", "mismatch", "{:g}"), ("payload", "payload", "{:g}"),
     ("rms e [rad]", "rms_error", "{:.2e}"), ("max e [rad]", "max_error", "{:.2e}"),
     ("rms τ [N·m]", "rms_torque", "{:.3g}"), ("chatter [N·m/s]", "chattering", "{:.3g}"),

@@ -282,12 +282,14 @@ class AdaptationLaw(ABC):
         self.law = self.geometry if prediction is None else (
             "composite" if self.geometry == "gradient" else f"composite-{self.geometry}")
 
-    def prediction_form(self, dt: float):
+    def prediction_form(self, dt: float, identity: bool = False):
         """The prediction term's compiled form at the period ``dt``
-        (:data:`~ofsmc.control.composite.NO_PREDICTION` without one)."""
+        (:data:`~ofsmc.control.composite.NO_PREDICTION` without one); ``identity`` when θ's
+        inertial part is π itself."""
         from ofsmc.control.composite import NO_PREDICTION
 
-        return NO_PREDICTION if self.prediction is None else self.prediction.compiled(dt)
+        return (NO_PREDICTION if self.prediction is None
+                else self.prediction.compiled(dt, identity))
 
     @abstractmethod
     def compiled(self) -> AdaptArrays:

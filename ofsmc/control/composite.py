@@ -34,7 +34,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from ofsmc.dynamics.momentum import momentum_regressors_kin
+from ofsmc.dynamics.momentum import momentum_regressors_ws
 from ofsmc.robot.params import COULOMB_VELOCITY
 
 __all__ = ["NO_PREDICTION", "Prediction", "PredictionState", "PredictionTerm",
@@ -42,8 +42,9 @@ __all__ = ["NO_PREDICTION", "Prediction", "PredictionState", "PredictionTerm",
 
 
 class Prediction(NamedTuple):
-    """The prediction term's compiled form: ``coef = (a, b0, b1, λ_f)`` of the filter
-    (:func:`~ofsmc.robot.momentum.filter_coefficients`; size 0: no prediction term) and the
+    """The prediction term's compiled form: ``coef = (a, b0, b1, λ_f, identity)`` — the
+    filter's (:func:`~ofsmc.robot.momentum.filter_coefficients`; size 0: no prediction term)
+    and 1 when θ's inertial columns are π itself (``params="full"``: no compression) — and the
     weight R per joint."""
 
     coef: np.ndarray
@@ -66,7 +67,7 @@ class PredictionState(NamedTuple):
 
 class PredictionWork(NamedTuple):
     """The full regressors ``yfp, yfh`` ``(n, 10 N)``, θ's ``yp, yh``, ``wf`` ``(n, p + 1)``,
-    and ε ``(n,)``."""
+    ε ``(n,)``, and the regressors' workspace ``mw`` ``(7, n, 6)`` with its zero vectors."""
 
     yfp: np.ndarray
     yfh: np.ndarray
@@ -74,6 +75,65 @@ class PredictionWork(NamedTuple):
     yh: np.ndarray
     wf: np.ndarray
     eps: np.ndarray
+    mw: np.ndarray
+    zero: np.ndarray
+    nog: np.ndarray
+
+
+@njit(cache=True, inline="always")
+def _known_column(full_p, full_h, pr, v, yp, yh, p):
+    """Column p: the part of p and h no θ carries, ``Y_full π0`` (+ the known armature's
+    ``I_a q̇`` in p)."""
+    for i in range(v.size):
+        kp = pr.arm_known[i] * v[i]
+        kh = 0.0
+        for j in range(pr.pi0.size):
+            x = pr.pi0[j]
+            if x != 0.0:
+                kp += full_p[i, j] * x
+                kh += full_h[i, j] * x
+        yp[i, p] = kp
+        yh[i, p] = kh
+
+
+@njit(cache=True, inline="always")
+def _regressors_into(kin, g, pr, v, identity, pw, p):
+    """θ's ``Y_p, Y_h`` (and the known column) into ``pw.yp, pw.yh``: the full regressors
+    written straight into θ's columns when P is the identity (``params="full"``), else into
+    ``pw.yfp, pw.yfh`` and compressed by P's columns."""
+    parent, kind, axis, R, P = kin
+    n, m = v.size, pr.pi0.size
+    yp, yh = pw.yp, pw.yh
+    if identity:
+        momentum_regressors_ws(parent, kind, axis, R, P, g, v, yp[:, :m], yh[:, :m], pw.mw,
+                               pw.zero, pw.nog)
+        _known_column(yp, yh, pr, v, yp, yh, p)
+    else:
+        yfp, yfh = pw.yfp, pw.yfh
+        momentum_regressors_ws(parent, kind, axis, R, P, g, v, yfp, yfh, pw.mw, pw.zero,
+                               pw.nog)
+        for c in range(pr.p_in):
+            for i in range(n):
+                yp[i, c] = 0.0
+                yh[i, c] = 0.0
+            for e in range(pr.ptr[c], pr.ptr[c + 1]):
+                r, x = pr.row[e], pr.val[e]
+                for i in range(n):
+                    yp[i, c] += x * yfp[i, r]
+                    yh[i, c] += x * yfh[i, r]
+        _known_column(yfp, yfh, pr, v, yp, yh, p)
+    for t_ in range(pr.terms.size):
+        for i in range(n):
+            c = pr.p_in + t_ * n
+            for j in range(n):
+                yp[i, c + j] = 0.0
+                yh[i, c + j] = 0.0
+            if pr.terms[t_] == 0:
+                yh[i, c + i] = v[i]
+            elif pr.terms[t_] == 1:
+                yh[i, c + i] = math.tanh(v[i] / COULOMB_VELOCITY)
+            else:
+                yp[i, c + i] = v[i]
 
 
 @njit(cache=True, inline="always")
@@ -82,41 +142,9 @@ def prediction_gradient(kin, g, pr, v, theta, pred, st, pw, grad):
     ``kin`` and the velocity ``v`` (measured or the observer's q̂̇), and advance the filter's
     regressor states; ε into ``pw.eps``. ``pr`` is the law's
     :class:`~ofsmc.control.law.Parameterization`."""
-    parent, kind, axis, R, P = kin
     n, p = v.size, theta.size
-    yfp, yfh, yp, yh, wf = pw.yfp, pw.yfh, pw.yp, pw.yh, pw.wf
-    momentum_regressors_kin(parent, kind, axis, R, P, g, v, yfp, yfh)
-    m = pr.pi0.size
-    for i in range(n):  # θ's columns, then the known one
-        for c in range(pr.p_in):
-            sp = 0.0
-            sh = 0.0
-            for e in range(pr.ptr[c], pr.ptr[c + 1]):
-                sp += pr.val[e] * yfp[i, pr.row[e]]
-                sh += pr.val[e] * yfh[i, pr.row[e]]
-            yp[i, c] = sp
-            yh[i, c] = sh
-        for c in range(pr.p_in, p):
-            yp[i, c] = 0.0
-            yh[i, c] = 0.0
-        kp = pr.arm_known[i] * v[i]
-        kh = 0.0
-        for j in range(m):
-            x = pr.pi0[j]
-            if x != 0.0:
-                kp += yfp[i, j] * x
-                kh += yfh[i, j] * x
-        yp[i, p] = kp
-        yh[i, p] = kh
-    for t_ in range(pr.terms.size):
-        for i in range(n):
-            c = pr.p_in + t_ * n + i
-            if pr.terms[t_] == 0:
-                yh[i, c] = v[i]
-            elif pr.terms[t_] == 1:
-                yh[i, c] = math.tanh(v[i] / COULOMB_VELOCITY)
-            else:
-                yp[i, c] = v[i]
+    _regressors_into(kin, g, pr, v, pred.coef[4] != 0.0, pw, p)
+    yp, yh, wf = pw.yp, pw.yh, pw.wf
     a, b0, b1, lam = pred.coef[0], pred.coef[1], pred.coef[2], pred.coef[3]
     gp, gh = st.gp, st.gh
     if st.ready[0] == 0.0:  # consistent start: F_p = Y_p, F_h = 0, τ_f = 0
@@ -133,10 +161,11 @@ def prediction_gradient(kin, g, pr, v, theta, pred, st, pw, grad):
             fh = gh[i, c] + b1 * yh[i, c]
             w = lam * (yp[i, c] - fp) + fh
             wf[i, c] = w
-            acc -= w * (theta[c] if c < p else 1.0)
             gp[i, c] = a * fp + b0 * yp[i, c]
             gh[i, c] = a * fh + b0 * yh[i, c]
-        pw.eps[i] = acc
+        for c in range(p):
+            acc -= wf[i, c] * theta[c]
+        pw.eps[i] = acc - wf[i, p]
     for i in range(n):
         r = pred.weight[i] * pw.eps[i]
         for c in range(p):
@@ -160,8 +189,8 @@ class PredictionTerm:
         self.bandwidth = float(bandwidth)
         self.weight = np.ascontiguousarray(weight, dtype=float)
 
-    def compiled(self, dt: float) -> Prediction:
+    def compiled(self, dt: float, identity: bool = False) -> Prediction:
         from ofsmc.robot.momentum import filter_coefficients
 
-        return Prediction(np.array([*filter_coefficients(self.bandwidth, dt), self.bandwidth]),
-                          self.weight)
+        return Prediction(np.array([*filter_coefficients(self.bandwidth, dt), self.bandwidth,
+                                    float(identity)]), self.weight)

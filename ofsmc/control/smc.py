@@ -249,9 +249,14 @@ class SlidingModeController(Controller):
                  else self.adaptation.compiled())
         from ofsmc.control.composite import NO_PREDICTION
 
+        param = parameter_arrays(self.robot)
+        m = param["pi0"].size
+        identity = (param["p_in"] == m and np.array_equal(param["ptr"], np.arange(m + 1))
+                    and np.array_equal(param["row"], np.arange(m))
+                    and np.array_equal(param["val"], np.ones(m)))
         pred = (NO_PREDICTION if self.adaptation is None
-                else self.adaptation.prediction_form(self.dt))
-        return LawForm(SLIDING, gains, parameter_arrays(self.robot), adapt, self.theta0, pred)
+                else self.adaptation.prediction_form(self.dt, identity))
+        return LawForm(SLIDING, gains, param, adapt, self.theta0, pred)
 
     @property
     def theta_hat(self) -> FloatArray:
@@ -326,7 +331,7 @@ class SlidingModeController(Controller):
             from ofsmc.robot.momentum import filter_sample, regressors
 
             pred = self.adaptation.prediction
-            coef = pred.compiled(self.dt).coef
+            coef = pred.compiled(self.dt).coef[:4]
             yp, yh = regressors(robot, q_meas, v, known=True)
             w_f, tau_f, st = filter_sample(self._prediction_state, yp, yh, coef)
             eps = tau_f - w_f @ np.append(theta, 1.0)

@@ -25,7 +25,7 @@ from numba import njit
 from ofsmc._validation import FloatArray
 from ofsmc.dynamics.tree import _cross, _forward, _grad_add, _to_child, joint_transforms
 
-__all__ = ["momentum_regressors", "momentum_regressors_kin"]
+__all__ = ["momentum_regressors", "momentum_regressors_kin", "momentum_regressors_ws"]
 
 
 @njit(cache=True)
@@ -37,17 +37,19 @@ def momentum_regressors_kin(parent, kind, axis, R, P, g, v, Yp, Yh):
     base's −g carried out), and Cᵀq̇'s ``Σ ∂⟨V_b, I_b Z_{b,i}⟩`` with ``Z = X_{b←i}(V_i × S_i)``
     (module description)."""
     n = parent.size
-    zeros = np.zeros(n)
-    no_gravity = np.zeros(3)
-    V = np.empty((n, 6))
-    A = np.empty((n, 6))
+    momentum_regressors_ws(parent, kind, axis, R, P, g, v, Yp, Yh, np.zeros((7, n, 6)),
+                           np.zeros(n), np.zeros(3))
+
+
+@njit(cache=True, inline="always")
+def momentum_regressors_ws(parent, kind, axis, R, P, g, v, Yp, Yh, ws, zeros, no_gravity):
+    """:func:`momentum_regressors_kin` on a workspace ``ws`` ``(7, n, 6)`` and the zero
+    vectors ``zeros`` ``(n,)``, ``no_gravity`` ``(3,)`` (nothing allocated)."""
+    n = parent.size
+    V, A, V0, Ag, U, Z = ws[0], ws[1], ws[2], ws[3], ws[4], ws[5]
+    inside = ws[6, :, 0]
     _forward(parent, kind, axis, R, P, v, zeros, no_gravity, V, A)
-    V0 = np.empty((n, 6))
-    Ag = np.empty((n, 6))
     _forward(parent, kind, axis, R, P, zeros, zeros, g, V0, Ag)
-    U = np.empty((n, 6))
-    Z = np.empty((n, 6))
-    inside = np.zeros(n, dtype=np.bool_)
     Yp[:, :] = 0.0
     Yh[:, :] = 0.0
     for i in range(n):
@@ -61,14 +63,14 @@ def momentum_regressors_kin(parent, kind, axis, R, P, g, v, Yp, Yh):
             z0 = z1 = z2 = 0.0
             z3, z4, z5 = _cross(V[i, 0], V[i, 1], V[i, 2], ax0, ax1, ax2)
         Z[i, 0], Z[i, 1], Z[i, 2], Z[i, 3], Z[i, 4], Z[i, 5] = z0, z1, z2, z3, z4, z5
-        inside[:] = False
-        inside[i] = True
+        inside[:] = 0.0
+        inside[i] = 1.0
         for b in range(i, n):
             if b > i:
                 p = parent[b]
-                if p < 0 or not inside[p]:
+                if p < 0 or inside[p] == 0.0:
                     continue
-                inside[b] = True
+                inside[b] = 1.0
                 (U[b, 0], U[b, 1], U[b, 2], U[b, 3], U[b, 4], U[b, 5]) = _to_child(
                     R, P, b, U[p, 0], U[p, 1], U[p, 2], U[p, 3], U[p, 4], U[p, 5])
                 (Z[b, 0], Z[b, 1], Z[b, 2], Z[b, 3], Z[b, 4], Z[b, 5]) = _to_child(

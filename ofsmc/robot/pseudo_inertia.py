@@ -29,7 +29,8 @@ import numpy as np
 from numba import njit
 
 __all__ = ["NONPHYSICAL", "body_errors", "box_guess", "divergence_rows", "gradient_matrix",
-           "log_det_divergence", "min_eigenvalues", "pi_from_pseudo", "pseudo_inertia"]
+           "log_det_divergence", "min_eigenvalues", "pi_from_pseudo", "pseudo_inertia",
+           "scaled_bodies"]
 
 #: a body counts as non-physical when its pseudo-inertia's smallest eigenvalue is below this
 #: [kg·m²] (not 0: a point mass, like the paper's, has a singular J, and rounding moves it)
@@ -153,6 +154,23 @@ def divergence_rows(p_true, P_hat, out):
     for k in range(P_hat.shape[0]):
         pseudo_inertia(P_hat[k], Jh)
         out[k] = log_det_divergence(J, Jh)
+
+
+def scaled_bodies(pi: np.ndarray, mass_factors, inertia_factors) -> np.ndarray:
+    """π with body b's mass scaled by ``mass_factors[b]`` and its rotational inertia about its
+    centre of mass by ``inertia_factors[b]``, the centres of mass kept: a physical body stays
+    physical for positive factors (the inertia's triangle inequalities scale with it)."""
+    out = np.array(pi, dtype=float)
+    for b in range(out.size // 10):
+        p = out[10 * b:10 * b + 10]
+        m, c = p[0], p[1:4] / p[0]
+        io = np.array([[p[4], p[5], p[7]], [p[5], p[6], p[8]], [p[7], p[8], p[9]]])
+        shift = c @ c * np.eye(3) - np.outer(c, c)
+        m2 = mass_factors[b] * m
+        io2 = inertia_factors[b] * (io - m * shift) + m2 * shift
+        out[10 * b:10 * b + 10] = [m2, *(m2 * c), io2[0, 0], io2[0, 1], io2[1, 1], io2[0, 2],
+                                   io2[1, 2], io2[2, 2]]
+    return out
 
 
 def box_guess(robot, mass_factor: float = 0.5) -> np.ndarray:
