@@ -36,8 +36,10 @@ import time
 from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import numpy as np
+from _timing import run_jobs
 
 ROBOTS = ("panda", "ur5")
 LAWS = ("none", "gradient", "log-det", "composite", "composite-log-det")
@@ -257,18 +259,7 @@ def main(argv: list[str] | None = None) -> int:
     jobs = [(robot, r, args.duration, str(folder / f"{robot}-{r}.json"))
             for robot in robots for r in range(args.runs)
             if not (folder / f"{robot}-{r}.json").exists()]
-    t0 = time.perf_counter()
-    if args.workers > 1 and jobs:
-        import multiprocessing
-
-        with multiprocessing.get_context("fork").Pool(args.workers) as pool:
-            for k, rec in enumerate(pool.imap_unordered(_work, jobs), 1):
-                print(f"[{k}/{len(jobs)}] {rec['robot']} run {rec['run']} "
-                      f"({time.perf_counter() - t0:.0f} s)", file=sys.stderr, flush=True)
-    else:
-        for k, job in enumerate(jobs, 1):
-            _work(job)
-            print(f"[{k}/{len(jobs)}] ({time.perf_counter() - t0:.0f} s)", file=sys.stderr)
+    run_jobs(_work, jobs, args.workers, lambda rec: f"{rec['robot']} run {rec['run']}")
     records = [json.loads((folder / f"{robot}-{r}.json").read_text())
                for robot in robots for r in range(args.runs)]
     text = table(records)

@@ -36,8 +36,10 @@ import time
 from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import numpy as np
+from _timing import run_jobs
 
 ROBOTS = ("panda", "ur5")
 DURATION, HELD_DURATION = 20.0, 8.0
@@ -219,18 +221,7 @@ def main(argv: list[str] | None = None) -> int:
         sigma = (TORQUE_NOISE * np.array(json.loads(rms_file.read_text()))).tolist()
         jobs += [(robot, s, sigma, str(folder / f"{robot}-{s}.json"), args.weight)
                  for s in range(args.seeds) if not (folder / f"{robot}-{s}.json").exists()]
-    t0 = time.perf_counter()
-    if args.workers > 1 and jobs:
-        import multiprocessing
-
-        with multiprocessing.get_context("fork").Pool(args.workers) as pool:
-            for k, rec in enumerate(pool.imap_unordered(_work, jobs), 1):
-                print(f"[{k}/{len(jobs)}] {rec['robot']} seed {rec['seed']} "
-                      f"({time.perf_counter() - t0:.0f} s)", file=sys.stderr, flush=True)
-    else:
-        for k, job in enumerate(jobs, 1):
-            _work(job)
-            print(f"[{k}/{len(jobs)}] ({time.perf_counter() - t0:.0f} s)", file=sys.stderr)
+    run_jobs(_work, jobs, args.workers, lambda rec: f"{rec['robot']} seed {rec['seed']}")
     records = [json.loads(p.read_text()) for p in sorted(folder.glob("*-[0-9]*.json"))
                if p.stem.rsplit("-", 1)[0] in args.robots.split(",")
                and int(p.stem.rsplit("-", 1)[1]) < args.seeds]

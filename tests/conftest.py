@@ -113,3 +113,18 @@ def two_link_controller(name: str, velocity: str = "true"):
     robot = get_robot("two_link_planar", "masses")
     return make_controller(ControllerSpec(name=name, velocity=velocity), robot,
                            FilteredSquareWave(2), 1e-3)
+
+
+def rk4_held(robot, q, v, tau, dt: float, substeps: int = 4):
+    """``(q, q̇)`` after ``dt`` of the true arm with the torque ``tau`` held (RK4 substeps)."""
+    h = dt / substeps
+    for _ in range(substeps):
+        def f(x, y):
+            return y, robot.forward_dynamics(x, y, tau)
+        k1 = f(q, v)
+        k2 = f(q + 0.5 * h * k1[0], v + 0.5 * h * k1[1])
+        k3 = f(q + 0.5 * h * k2[0], v + 0.5 * h * k2[1])
+        k4 = f(q + h * k3[0], v + h * k3[1])
+        q = q + h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
+        v = v + h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
+    return q, v

@@ -8,7 +8,7 @@ import dataclasses
 
 import numpy as np
 import pytest
-from conftest import get_robot
+from conftest import get_robot, rk4_held
 
 from ofsmc.control import AdaptationConfig, ControllerSpec, make_controller
 from ofsmc.control.registry import ADAPTATION_LAWS
@@ -88,16 +88,7 @@ def test_the_compiled_prediction_error_vanishes_at_the_truth():
             tau_f = sample.state_view("p_tau")
             if k > 100:
                 worst, size = max(worst, np.abs(eps).max()), max(size, np.abs(tau_f).max())
-            h = 1e-3 / 4
-            for _ in range(4):  # RK4 of the true arm, τ held
-                def f(x, y, tau=tau):
-                    return y, robot.forward_dynamics(x, y, tau)
-                k1 = f(q, v)
-                k2 = f(q + 0.5 * h * k1[0], v + 0.5 * h * k1[1])
-                k3 = f(q + 0.5 * h * k2[0], v + 0.5 * h * k2[1])
-                k4 = f(q + h * k3[0], v + h * k3[1])
-                q = q + h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
-                v = v + h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
+            q, v = rk4_held(robot, q, v, tau, 1e-3)
         if bound is None:
             assert worst > 1e-3 * size  # the payload's 20 % error: 100× the truth's bound
         else:

@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
+from conftest import rk4_held
 
 import ofsmc
 from ofsmc.errors import ConfigError
@@ -94,16 +95,7 @@ def _run(robot, dt, seconds=1.0, substeps=20):
         tau = robot.gravity(q) + 3.0 * np.sin(2 * np.pi * (k * dt) * np.array(
             [0.7, 1.1, 1.3, 0.9, 1.7, 0.5, 2.1][: robot.nv]))
         out.append((q.copy(), v.copy(), tau))
-        h = dt / substeps
-        for _ in range(substeps):
-            def f(x, y, tau=tau):
-                return y, robot.forward_dynamics(x, y, tau)
-            k1 = f(q, v)
-            k2 = f(q + 0.5 * h * k1[0], v + 0.5 * h * k1[1])
-            k3 = f(q + 0.5 * h * k2[0], v + 0.5 * h * k2[1])
-            k4 = f(q + h * k3[0], v + h * k3[1])
-            q = q + h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
-            v = v + h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
+        q, v = rk4_held(robot, q, v, tau, dt, substeps)
     return out
 
 
