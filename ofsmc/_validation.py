@@ -135,7 +135,9 @@ def as_numbers(name: str, value: Any) -> FloatArray:
 def require_positive(name: str, value: Any) -> None:
     """Raise ``ConfigError`` unless ``value`` is real numbers, every entry finite and > 0."""
     arr = as_numbers(name, value)
-    if not np.all(arr > 0) or not np.all(np.isfinite(arr)):
+    if not np.all(np.isfinite(arr)):
+        raise ConfigError(f"{name}={_fmt(value)} must be > 0 and finite")
+    if not np.all(arr > 0):
         raise ConfigError(f"{name}={_fmt(value)} must be > 0")
 
 

@@ -442,8 +442,12 @@ def cmd_run(args: argparse.Namespace) -> int:
             plot_path = plot_run(result, plot_target)
     if args.json:
         payload = dict(metrics)
+        entry = scn.controller.entry
         payload.update({"scenario": scn.name, "robot": scn.robot,
-                        "controller": result.meta.get("controller"), "out": str(path),
+                        "controller": result.meta.get("controller"),
+                        "adaptation": (scn.controller.adaptation.law if entry.adaptive
+                                       and entry.family != "smo" else None),
+                        "out": str(path),
                         "plot": None if plot_path is None else str(plot_path),
                         "message": result.message,
                         "real_time_factor": result.meta.get("real_time_factor"),

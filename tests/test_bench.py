@@ -41,6 +41,10 @@ def test_rows_cover_the_product() -> None:
         (a, b, s) for a in ROWS["robots"] for b in ROWS["controllers"] for s in (0, 1)}
 
 
+def test_an_adaptive_row_names_the_law_it_ran(reference_table) -> None:
+    assert {r["adaptation"] for r in reference_table} == {"gradient"}  # the default, named
+
+
 def test_seeds_change_noisy_rows(reference_table) -> None:
     by = {(r["robot"], r["controller"], r["seed"]): r for r in reference_table}
     assert by[("ur5", "asmc", 0)]["rms_error"] != by[("ur5", "asmc", 1)]["rms_error"]

@@ -213,6 +213,7 @@ def test_run_json_reports_the_consistency(law, tmp_path) -> None:
     assert out.returncode == 0, out.stderr
     d = json.loads(out.stdout)
     assert d["nonphysical_samples"] == 0 and d["min_pseudo_inertia_eig"] > 0
+    assert d["adaptation"] == law
     assert 0.4 < d["base_error_start"] < 0.6 and d["base_error_end"] < d["base_error_start"]
     assert d["prediction_error_end"] < d["prediction_error_start"]
     from ofsmc.sim import load_result

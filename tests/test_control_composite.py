@@ -48,9 +48,9 @@ def test_one_law_three_callers(params, law):
     theta0 = box_guess(robot) if params == "full" else robot.theta * 0.7
     out = {}
     for the_law in (law, law.replace("composite-", "").replace("composite", "gradient")):
+        extra = {"prediction_weight": 20.0} if the_law.startswith("composite") else {}
         spec = ControllerSpec(name="asmc", theta_hat=tuple(theta0),
-                              adaptation=AdaptationConfig(law=the_law, gamma=5.0,
-                                                          prediction_weight=20.0))
+                              adaptation=AdaptationConfig(law=the_law, gamma=5.0, **extra))
         for mode in ("compiled", "kernels", "pinocchio"):
             ctl = make_controller(spec, robot, ref, 1e-3)
             ctl.step_mode = mode
@@ -161,6 +161,41 @@ def test_the_settings_are_checked_by_name():
             law="composite-log-det")), get_robot("ur5", "base"), _reference(get_robot("ur5")),
             1e-3)
     assert set(ADAPTATION_LAWS) >= {"composite", "composite-log-det"}
+
+
+def test_a_weight_beyond_the_explicit_steps_bound_does_not_make_the_gradient_law_diverge():
+    """ρ = 300 on Panda: Δt λ_max(Γ W_fᵀRW_f) > 2, where an explicit step alternates and the
+    base error ends above its start (measured 1.53 before the proximal step); the proximal
+    step keeps it below the start, without a sample-to-sample alternation of θ̂."""
+    spec = default_scenario("panda", "asmc", params="full").controller
+    a = dataclasses.replace(spec.adaptation, law="composite", prediction_weight=300.0)
+    scn = default_scenario("panda", "asmc", params="full")
+    scn = dataclasses.replace(scn, controller=dataclasses.replace(scn.controller, adaptation=a),
+                              theta_hat_guess="box",
+                              sim=dataclasses.replace(scn.sim, duration=1.0))
+    plant, ctl, sim = build(scn)
+    big = simulate(plant, ctl, sim)
+    m = big.metrics()
+    assert big.status == "ok" and m["base_error_end"] < m["base_error_start"]
+    steps = np.diff(big.signals["theta_hat"], axis=0)
+    flips = np.mean(np.sum(steps[1:] * steps[:-1], axis=1) < 0)
+    assert flips < 0.2, flips  # not a sample-to-sample alternation
+
+
+def test_the_api_refuses_what_a_law_does_not_read():
+    for law, field in (("gradient", "prediction_weight"), ("log-det", "prediction_bandwidth"),
+                       ("composite", "log_det_gain")):
+        with pytest.raises(ConfigError, match=f"{field} cannot apply: the {law} law"):
+            AdaptationConfig(law=law, **{field: 5.0}).build(3, None, np.ones(2))
+    AdaptationConfig(law="composite", prediction_weight=(1.0, 2.0)).build(3, None, np.ones(2))
+    robot = get_robot("ur5", "full")
+    with pytest.raises(ConfigError, match="prediction_weight cannot apply: the gradient law"):
+        make_controller(ControllerSpec(name="asmc", adaptation=AdaptationConfig(
+            prediction_weight=2.0)), robot, _reference(robot), 1e-3)
+    for name, why in (("smc", "does not adapt"), ("smo-asmc", "adapts by its own law")):
+        with pytest.raises(ConfigError, match=f"'composite-log-det' cannot apply: {name} {why}"):
+            make_controller(ControllerSpec(name=name, adaptation=AdaptationConfig(
+                law="composite-log-det")), robot, _reference(robot), 1e-3)
 
 
 def test_the_weight_is_relative_to_the_feedback_gain():

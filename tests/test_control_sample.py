@@ -269,7 +269,7 @@ def test_the_layout_names_every_slot_and_sizes_the_buffers() -> None:
         ends[buf] = at + size
     assert ends["F"] == cs.F.size and ends["I"] == cs.I.size
     assert ends["X"] == cs.X.size and ends["W"] == cs.W.size and ends["out"] == cs.out_size
-    dims = {"n": n, "p": p, "m": 10 * n, "c": 0, "mc": 0, "pw": 0, "X": cs.X.size}
+    dims = {"n": n, "p": p, "m": 10 * n, "c": 0, "mc": 0, "pw": 0, "pa": 0, "X": cs.X.size}
     for buf, tab in (("X", S.X_SLOTS), ("W", S.W_SLOTS), ("out", S.OUT_SLOTS)):
         for name, shape in tab.items():
             k = getattr(S.SLOT, f"{buf}_{name}")
@@ -282,7 +282,7 @@ def test_the_layout_names_every_slot_and_sizes_the_buffers() -> None:
     spec = ControllerSpec(name="aofbsmc", adaptation=AdaptationConfig(law="composite"))
     cs = S.CompiledSample(make_controller(spec, robot, Sinusoid(7), 1e-3))
     c, st, w, o = S.unpack(cs.F, cs.I, cs.X, cs.XI, cs.W, np.zeros(cs.out_size))
-    assert c.law.pred.coef.shape == (5,) and c.law.pred.weight.shape == (n,)
+    assert c.law.pred.coef.shape == (6,) and c.law.pred.weight.shape == (n,)
     assert c.law.pred.coef[4] == 1.0  # params=full: θ is π, no compression
     assert w.law.pst.gp.shape == (n, p + 1) and w.law.pw.yfp.shape == (n, 0)
     assert w.law.pw.mw.shape == (7, n, 6)

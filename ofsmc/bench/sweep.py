@@ -301,6 +301,13 @@ def _table_row(row: BenchRow, result, wall: float) -> dict[str, Any]:
         return max(vals) if vals else None
 
     out = dataclasses.asdict(row)
+    if row.adaptation is None:  # the law the adaptive rows ran by default
+        spec = result.meta.get("scenario", {}).get("controller", {})
+        from ofsmc.control.registry import REGISTRY
+
+        entry = REGISTRY.get(spec.get("name"))
+        if entry is not None and entry.adaptive and entry.family != "smo":
+            out["adaptation"] = (spec.get("adaptation") or {}).get("law")
     out.update({
         "status": result.status,
         "diverged": result.status == "diverged",

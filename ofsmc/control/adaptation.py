@@ -289,7 +289,7 @@ class AdaptationLaw(ABC):
         from ofsmc.control.composite import NO_PREDICTION
 
         return (NO_PREDICTION if self.prediction is None
-                else self.prediction.compiled(dt, identity))
+                else self.prediction.compiled(dt, identity, self.geometry == "gradient"))
 
     @abstractmethod
     def compiled(self) -> AdaptArrays:
@@ -392,7 +392,7 @@ class LogDetAdaptation(AdaptationLaw):
                 x = theta0[s0]
                 if not x > 0:
                     raise ConfigError(
-                        f"adaptation law 'log-det' keeps θ̂[{s0}] > 0, but θ̂(0)[{s0}] = {x:g}: "
+                        f"adaptation law {self.law!r} keeps θ̂[{s0}] > 0, but θ̂(0)[{s0}] = {x:g}: "
                         "start from a positive value")
                 gb[b] = self.gain * gam[0] / (x * x)
                 continue
@@ -401,7 +401,7 @@ class LogDetAdaptation(AdaptationLaw):
             low = float(np.linalg.eigvalsh(J)[0])
             if not low > 0:
                 raise ConfigError(
-                    f"adaptation law 'log-det' keeps every body's pseudo-inertia positive "
+                    f"adaptation law {self.law!r} keeps every body's pseudo-inertia positive "
                     f"definite, but at θ̂(0) the body of θ̂[{s0}:{s0 + 10}] has smallest "
                     f"eigenvalue {low:.3g}: start from a physical guess with some extent (e.g. "
                     "a uniform box per link)")

@@ -179,6 +179,11 @@ def make_controller(spec: ControllerSpec, robot, reference: Reference, dt: float
     theta_hat: FloatArray | None = None if spec.theta_hat is None else np.asarray(spec.theta_hat)
     name = spec.name
     entry = controller_entry(name)
+    law = spec.adaptation.law if spec.adaptation is not None else "gradient"
+    if law != "gradient" and (not entry.adaptive or entry.family == "smo"):
+        why = "adapts by its own law (28), not (16)" if entry.adaptive else "does not adapt"
+        raise ConfigError(f"adaptation law {law!r} cannot apply: {name} {why} (the laws are "
+                          "for asmc and aofbsmc)")
     if name == "smo-asmc":
         return SMOAdaptiveController(robot, reference, dt, k_feedback=spec.smo_k_feedback,
                                      lam=spec.smo_lam, eta=spec.smo_eta, theta_hat=theta_hat,

@@ -252,5 +252,6 @@ def _sliding(lc, w, kin, qu, vh, qd, qd_d, qdd_d, theta, S, tau_cmd):
                 xx = ar[i]
             grad[pr.p_in + t_ * n + i] = xx * S[i]
     if lc.pred.coef.size:  # composite: − W_fᵀ R ε joins Yᵀ S
-        prediction_gradient(kin, lc.tree.g, pr, vh, theta, lc.pred, w.pst, w.pw, grad)
+        prediction_gradient(kin, lc.tree.g, pr, vh, theta, lc.pred, w.pst, w.pw,
+                            lc.adapt.gamma, lc.dt, grad)
     adaptation_update(theta, grad, lc.adapt, lc.dt, w.new_theta)

@@ -154,9 +154,32 @@ class AdaptationConfig:
                 f"projection bounds lower={self.lower} and upper={self.upper} must satisfy a < b"
             )
 
+    def unread(self) -> list[str]:
+        """The fields set away from their defaults that this law does not read."""
+        out = []
+        if self.law not in COMPOSITE_LAWS:
+            out += [k for k, d in (("prediction_bandwidth", PREDICTION_BANDWIDTH),
+                                   ("prediction_weight", PREDICTION_WEIGHT))
+                    if not np.array_equal(np.asarray(getattr(self, k), dtype=float),
+                                          np.broadcast_to(d, np.shape(getattr(self, k))))]
+        if self.law not in LOG_DET_LAWS and self.log_det_gain != 3.0:
+            out.append("log_det_gain")
+        return out
+
     def build(self, p: int, parameterization=None, k_feedback=None) -> AdaptationLaw:
         """The law on ``p`` parameters; the composite laws need the feedback gain 𝒦 (per
-        joint) for their weight ``R = ρ 𝒦⁻¹``."""
+        joint) for their weight ``R = ρ 𝒦⁻¹``.
+
+        Raises:
+            ConfigError: a field set away from its default that the law does not read
+                (``prediction_*`` outside the composite laws, ``log_det_gain`` outside the
+                log-det laws): refused, never dropped.
+        """
+        unread = self.unread()
+        if unread:
+            raise ConfigError(f"{', '.join(unread)} cannot apply: the {self.law} law does not "
+                              "read it (prediction_*: the composite laws; log_det_gain: the "
+                              "log-det laws)")
         gamma = broadcast_vector("gamma", self.gamma, p)
         prediction = None
         if self.law in COMPOSITE_LAWS:
@@ -336,7 +359,13 @@ class SlidingModeController(Controller):
             w_f, tau_f, st = filter_sample(self._prediction_state, yp, yh, coef)
             eps = tau_f - w_f @ np.append(theta, 1.0)
             self._prediction_state = st
-            g = Y.T @ S - w_f[:, :-1].T @ (pred.weight * eps)
+            wt = w_f[:, :-1]
+            if self.adaptation.geometry == "gradient":  # the proximal step's weighting
+                z = np.linalg.solve(np.diag(1.0 / pred.weight)
+                                    + self.dt * (wt * self.adaptation.gamma) @ wt.T, eps)
+            else:
+                z = pred.weight * eps
+            g = Y.T @ S - wt.T @ z
             self.theta_hat = self.adaptation.step_g(theta, g, self.dt)
         elif self.adaptation is not None:
             self.theta_hat = self.adaptation.step(theta, Y, S, self.dt)
