@@ -165,7 +165,7 @@ def test_the_settings_are_checked_by_name():
 
 def test_a_weight_beyond_the_explicit_steps_bound_does_not_make_the_gradient_law_diverge():
     """ρ = 300 on Panda: Δt λ_max(Γ W_fᵀRW_f) > 2, where an explicit step alternates and the
-    base error ends above its start (measured 1.53 before the proximal step); the proximal
+    base error ends above its start (measured 1.32 with the plain step); the normalized
     step keeps it below the start, without a sample-to-sample alternation of θ̂."""
     spec = default_scenario("panda", "asmc", params="full").controller
     a = dataclasses.replace(spec.adaptation, law="composite", prediction_weight=300.0)

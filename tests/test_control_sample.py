@@ -269,7 +269,7 @@ def test_the_layout_names_every_slot_and_sizes_the_buffers() -> None:
         ends[buf] = at + size
     assert ends["F"] == cs.F.size and ends["I"] == cs.I.size
     assert ends["X"] == cs.X.size and ends["W"] == cs.W.size and ends["out"] == cs.out_size
-    dims = {"n": n, "p": p, "m": 10 * n, "c": 0, "mc": 0, "pw": 0, "pa": 0, "X": cs.X.size}
+    dims = {"n": n, "p": p, "m": 10 * n, "c": 0, "mc": 0, "pw": 0, "X": cs.X.size}
     for buf, tab in (("X", S.X_SLOTS), ("W", S.W_SLOTS), ("out", S.OUT_SLOTS)):
         for name, shape in tab.items():
             k = getattr(S.SLOT, f"{buf}_{name}")

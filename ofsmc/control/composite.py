@@ -16,15 +16,15 @@ mirror_update`: the prediction gradient joins ``YᵀS`` in G before the exponent
 bodies stay physical) turns into the next θ̂. Without noise ``ε = W_f θ̃``, so V = ½SᵀMS + (the
 law's parameter term) gains ``−θ̃ᵀW_fᵀRW_fθ̃ ≤ 0``: the composite laws decrease the same V.
 
-**The gradient law's step is proximal.** An explicit step ``Δt Γ W_fᵀRε`` of the quadratic
+**The gradient law's step is normalized.** An explicit step ``Δt Γ W_fᵀRε`` of the quadratic
 ``½εᵀRε`` overshoots once ``Δt λ_max(Γ W_fᵀ R W_f) > 2`` (a large ρ: the estimate then
 alternates sample to sample and diverges, measured on Panda from ρ ≈ 100); the gradient
-geometry takes the implicit (proximal) step instead,
-``argmin_θ ½ε(θ)ᵀRε(θ) + ‖θ − θ̂‖²_{Γ⁻¹}/(2Δt)``, whose push-through form replaces Rε by
-``z = (R⁻¹ + Δt W_f Γ W_fᵀ)⁻¹ ε`` — an n × n solve — so the prediction error never grows in a
-step, for any ρ; ``z → Rε`` as Δt → 0 (the continuous
-law, and its V, unchanged). The log-det law keeps the explicit term: its exponential map is
-already capped per sample (:data:`~ofsmc.control.adaptation.MAX_RELATIVE_STEP`).
+geometry divides the prediction term by ``1 + Δt tr(R W_f Γ W_fᵀ)`` — the normalized gradient:
+the step multiplies ε by ``I − Δt R W_f Γ W_fᵀ/(1 + Δt tr)``, whose eigenvalues lie in [0, 1)
+since λ_max ≤ tr, so a step never increases the prediction error, for any ρ; the factor → 1
+as Δt → 0 (the continuous law, and its V, unchanged). (The proximal step, an n × n solve, does
+the same exactly, at 2 µs more per sample on Panda.) The log-det law keeps the plain term: its
+exponential map is already capped per sample (:data:`~ofsmc.control.adaptation.MAX_RELATIVE_STEP`).
 
 ``R = ρ 𝒦⁻¹`` per joint (ρ the config's ``prediction_weight``, 𝒦 the feedback gain): ε weighs
 as the velocity error ``𝒦⁻¹ε`` the feedback would leave, so ``W_fᵀRε`` has the units of
@@ -44,7 +44,6 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from ofsmc.dense import cholesky_into
 from ofsmc.dynamics.momentum import momentum_regressors_ws
 from ofsmc.robot.params import COULOMB_VELOCITY
 
@@ -53,10 +52,10 @@ __all__ = ["NO_PREDICTION", "Prediction", "PredictionState", "PredictionTerm",
 
 
 class Prediction(NamedTuple):
-    """The prediction term's compiled form: ``coef = (a, b0, b1, λ_f, identity, proximal)`` —
+    """The prediction term's compiled form: ``coef = (a, b0, b1, λ_f, identity, normalized)`` —
     the filter's (:func:`~ofsmc.robot.momentum.filter_coefficients`; size 0: no prediction
     term), 1 when θ's inertial columns are π itself (``params="full"``: no compression), 1 for
-    the proximal step (the gradient geometry) — and the weight R per joint."""
+    the normalized step (the gradient geometry) — and the weight R per joint."""
 
     coef: np.ndarray
     weight: np.ndarray
@@ -79,7 +78,7 @@ class PredictionState(NamedTuple):
 class PredictionWork(NamedTuple):
     """The full regressors ``yfp, yfh`` ``(n, 10 N)``, θ's ``yp, yh``, ``wf`` ``(n, p + 1)``,
     ε ``(n,)``, the regressors' workspace ``mw`` ``(7, n, 6)`` with its zero vectors, and the
-    proximal step's ``A``, ``L`` ``(n, n)`` and weighted error ``z`` ``(n,)``."""
+    weighted error ``z`` ``(n,)``."""
 
     yfp: np.ndarray
     yfh: np.ndarray
@@ -90,8 +89,6 @@ class PredictionWork(NamedTuple):
     mw: np.ndarray
     zero: np.ndarray
     nog: np.ndarray
-    A: np.ndarray
-    L: np.ndarray
     z: np.ndarray
 
 
@@ -152,39 +149,12 @@ def _regressors_into(kin, g, pr, v, identity, pw, p):
 
 
 @njit(cache=True, inline="always")
-def _proximal_weight(wf, eps, weight, gamma, dt, A, L, z, p):
-    """``z = (R⁻¹ + Δt W_f Γ W_fᵀ)⁻¹ ε`` (an n × n Cholesky solve; the module's description)."""
-    n = eps.size
-    for i in range(n):
-        for j in range(i + 1):
-            acc = 0.0
-            for c in range(p):
-                acc += wf[i, c] * gamma[c] * wf[j, c]
-            acc *= dt
-            if i == j:
-                acc += 1.0 / weight[i]
-            A[i, j] = acc
-            A[j, i] = acc
-    cholesky_into(A, L)
-    for i in range(n):  # L y = ε, then Lᵀ z = y
-        acc = eps[i]
-        for k in range(i):
-            acc -= L[i, k] * z[k]
-        z[i] = acc / L[i, i]
-    for i in range(n - 1, -1, -1):
-        acc = z[i]
-        for k in range(i + 1, n):
-            acc -= L[k, i] * z[k]
-        z[i] = acc / L[i, i]
-
-
-@njit(cache=True, inline="always")
 def prediction_gradient(kin, g, pr, v, theta, pred, st, pw, gamma, dt, grad):
     """Add ``−W_fᵀRε`` to ``grad`` (the module's description) at the joint transforms of
     ``kin`` and the velocity ``v`` (measured or the observer's q̂̇), and advance the filter's
     regressor states; ε into ``pw.eps``. ``pr`` is the law's
     :class:`~ofsmc.control.law.Parameterization`; in the gradient geometry (``coef[5]``) ``Rε``
-    is the proximal step's ``(R⁻¹ + Δt W_f Γ W_fᵀ)⁻¹ε`` (Γ = ``gamma``, Δt = ``dt``)."""
+    is normalized by ``1 + Δt tr(R W_f Γ W_fᵀ)`` (Γ = ``gamma``, Δt = ``dt``)."""
     n, p = v.size, theta.size
     _regressors_into(kin, g, pr, v, pred.coef[4] != 0.0, pw, p)
     yp, yh, wf = pw.yp, pw.yh, pw.wf
@@ -197,8 +167,10 @@ def prediction_gradient(kin, g, pr, v, theta, pred, st, pw, gamma, dt, grad):
                 gp[i, c] = (1.0 - b1) * yp[i, c]
                 gh[i, c] = -b1 * yh[i, c]
         st.ready[0] = 1.0
+    trace = 0.0  # tr(R W_f Γ W_fᵀ)
     for i in range(n):
         acc = st.tau_f[i]
+        row = 0.0
         for c in range(p + 1):
             fp = gp[i, c] + b1 * yp[i, c]
             fh = gh[i, c] + b1 * yh[i, c]
@@ -208,13 +180,13 @@ def prediction_gradient(kin, g, pr, v, theta, pred, st, pw, gamma, dt, grad):
             gh[i, c] = a * fh + b0 * yh[i, c]
         for c in range(p):
             acc -= wf[i, c] * theta[c]
+            row += gamma[c] * wf[i, c] * wf[i, c]
         pw.eps[i] = acc - wf[i, p]
+        trace += pred.weight[i] * row
+    scale = 1.0 / (1.0 + dt * trace) if pred.coef[5] != 0.0 else 1.0
     z = pw.z
-    if pred.coef[5] != 0.0:
-        _proximal_weight(wf, pw.eps, pred.weight, gamma, dt, pw.A, pw.L, z, p)
-    else:
-        for i in range(n):
-            z[i] = pred.weight[i] * pw.eps[i]
+    for i in range(n):
+        z[i] = scale * pred.weight[i] * pw.eps[i]
     for i in range(n):
         for c in range(p):
             grad[c] -= wf[i, c] * z[i]
@@ -237,8 +209,9 @@ class PredictionTerm:
         self.bandwidth = float(bandwidth)
         self.weight = np.ascontiguousarray(weight, dtype=float)
 
-    def compiled(self, dt: float, identity: bool = False, proximal: bool = False) -> Prediction:
+    def compiled(self, dt: float, identity: bool = False,
+                 normalized: bool = False) -> Prediction:
         from ofsmc.robot.momentum import filter_coefficients
 
         return Prediction(np.array([*filter_coefficients(self.bandwidth, dt), self.bandwidth,
-                                    float(identity), float(proximal)]), self.weight)
+                                    float(identity), float(normalized)]), self.weight)

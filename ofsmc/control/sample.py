@@ -72,9 +72,9 @@ __all__ = ["BAD_PERIOD", "BAD_Q", "BAD_TIME", "BAD_V", "NONFINITE", "SLOT", "TIM
 
 # ---------------------------------------------------------------------- the named layout
 # a slot's shape from the dimensions: n joints, p parameters, m = π's size, and for the
-# composite laws' prediction term c = p + 1, mc = m, pw = 42 n (its regressors' workspace) and
-# pa = n² (its proximal step's), all 0 without it (mc also when θ is π: the full regressors go
-# into θ's columns); "*" sized by what the part hands over (checked against nothing but itself)
+# composite laws' prediction term c = p + 1, mc = m and pw = 42 n (its regressors' workspace),
+# all 0 without it (mc also when θ is π: the full regressors go into θ's columns); "*" sized by
+# what the part hands over (checked against nothing but itself)
 _N, _P, _M, _C, _MC = "n", "p", "m", "c", "mc"
 #: float constants
 F_SLOTS = {
@@ -116,8 +116,7 @@ W_SLOTS = {
     "aIa": (6, 6), "atmp": (6, 6), "apa": (6,), "aAcc": (_N, 6),
     # the composite laws' prediction term
     "p_yfp": (_N, _MC), "p_yfh": (_N, _MC), "p_yp": (_N, _C), "p_yh": (_N, _C),
-    "p_wf": (_N, _C), "p_eps": (_N,), "p_mw": ("pw",), "p_A": ("pa",), "p_L": ("pa",),
-    "p_z": (_N,),
+    "p_wf": (_N, _C), "p_eps": (_N,), "p_mw": ("pw",), "p_z": (_N,),
 }
 #: the sample's signals
 OUT_SLOTS = {"tau": (_N,), "tau_cmd": (_N,), "S": (_N,), "q_d": (_N,), "qd_d": (_N,),
@@ -245,8 +244,7 @@ def unpack(F, I, X, XI, W, out):
                         _v(W, I, SLOT.W_p_yh).reshape((n, pc)),
                         _v(W, I, SLOT.W_p_wf).reshape((n, pc)), _v(W, I, SLOT.W_p_eps),
                         _v(W, I, SLOT.W_p_mw).reshape((-1, n, 6)), _v(W, I, SLOT.W_zero),
-                        _v(W, I, SLOT.W_nog), _v(W, I, SLOT.W_p_A).reshape((-1, n)),
-                        _v(W, I, SLOT.W_p_L).reshape((-1, n)), _v(W, I, SLOT.W_p_z))
+                        _v(W, I, SLOT.W_nog), _v(W, I, SLOT.W_p_z))
     lw = LawWork(_v(W, I, SLOT.W_R).reshape((n, 3, 3)), _v(W, I, SLOT.W_Pm).reshape((n, 3)),
                  _v(W, I, SLOT.W_vr), _v(W, I, SLOT.W_ar), _v(W, I, SLOT.W_pi_hat),
                  _v(W, I, SLOT.W_gfull), _v(W, I, SLOT.W_model_tau), _v(W, I, SLOT.W_grad),
@@ -445,7 +443,7 @@ class CompiledSample:
         composite = form.pred.coef.size > 0
         dims = {"n": n, "p": p, "m": pr["pi0"].size, "c": p + 1 if composite else 0,
                 "mc": pr["pi0"].size if composite and not form.pred.coef[4] else 0,
-                "pw": 7 * n * 6 if composite else 0, "pa": n * n if composite else 0}
+                "pw": 7 * n * 6 if composite else 0}
         dims["X"] = sum(_size(shape, dims) for shape in X_SLOTS.values())
         fparts = _pack("F", F_SLOTS, floats, dims, float)
         iparts = _pack("I", I_SLOTS, ints, dims, np.int64)

@@ -360,11 +360,10 @@ class SlidingModeController(Controller):
             eps = tau_f - w_f @ np.append(theta, 1.0)
             self._prediction_state = st
             wt = w_f[:, :-1]
-            if self.adaptation.geometry == "gradient":  # the proximal step's weighting
-                z = np.linalg.solve(np.diag(1.0 / pred.weight)
-                                    + self.dt * (wt * self.adaptation.gamma) @ wt.T, eps)
-            else:
-                z = pred.weight * eps
+            z = pred.weight * eps
+            if self.adaptation.geometry == "gradient":  # the normalized step
+                z = z / (1.0 + self.dt * np.sum(pred.weight[:, None] * wt * wt
+                                                * self.adaptation.gamma))
             g = Y.T @ S - wt.T @ z
             self.theta_hat = self.adaptation.step_g(theta, g, self.dt)
         elif self.adaptation is not None:
