@@ -35,6 +35,25 @@ def test_the_momentum_and_bias_regressors_give_m_qdot_and_minus_ct_qdot_plus_g(n
                                    atol=1e-9 * scale)
 
 
+def test_the_two_links_regressors_in_closed_form():
+    """The paper's two-link (eq. 25, horizontal, θ = (m1 l², m2 l²)): p = M q̇ gives
+    Y_p = [[q̇1, (2 + 2c2) q̇1 + (1 + c2) q̇2], [0, (1 + c2) q̇1 + q̇2]], and the Christoffel C
+    gives −Cᵀq̇ = θ2 s2 (0, q̇1 (q̇1 + q̇2)): Y_h = [[0, 0], [0, s2 q̇1 (q̇1 + q̇2)]] — by the
+    compiled tree and by Pinocchio."""
+    from ofsmc.robot.momentum import regressors
+
+    robot = ofsmc.load_robot("two_link_planar", params="masses")
+    tree = robot.compiled_tree()
+    for q, v in _states(robot, 5, seed=7):
+        c2, s2 = np.cos(q[1]), np.sin(q[1])
+        yp = np.array([[v[0], (2 + 2 * c2) * v[0] + (1 + c2) * v[1]],
+                       [0.0, (1 + c2) * v[0] + v[1]]])
+        yh = np.array([[0.0, 0.0], [0.0, s2 * v[0] * (v[0] + v[1])]])
+        for mine in (regressors(robot, q, v, tree), regressors(robot, q, v)):
+            np.testing.assert_allclose(mine[0], yp, atol=1e-12)
+            np.testing.assert_allclose(mine[1], yh, atol=1e-10)
+
+
 def test_ct_qdot_is_the_gradient_of_the_kinetic_energy():
     """(Cᵀq̇)_i = ½ q̇ᵀ (∂M/∂q_i) q̇ (the Christoffel symbols' first and third terms cancel):
     the bias regressor against central differences of M."""
