@@ -81,3 +81,37 @@ def test_the_run_plot_gets_a_convergence_row(tmp_path, monkeypatch):
     labels = made[0]
     assert labels[-1] == "relative error" and "λ_min(Ĵ) [kg·m²]" in labels
     assert (tmp_path / "r.png").stat().st_size > 10_000
+
+
+def test_both_geometries_distances_follow_their_definitions():
+    """param_error = ‖π̂ − π‖/‖π‖ and log_det_distance = Σ_b d_ψ(J_b‖Ĵ_b) (0 at the truth,
+    inf once a body is not physical), reported at the start and the end of every run."""
+    from ofsmc.robot.pseudo_inertia import log_det_divergence, pseudo_inertia, scaled_bodies
+
+    robot = ofsmc.load_robot("ur5", params="full")
+    nb = robot.pi.size // 10
+    wrong = scaled_bodies(robot.pi, np.linspace(0.6, 1.4, nb), np.linspace(1.3, 0.7, nb))
+    plant, ctl, res = _run(wrong)
+    sig = consistency_signals(plant, ctl, res.signals["theta_hat"][:1])
+    d = wrong - plant.pi
+    assert sig["param_error"][0] == pytest.approx(np.linalg.norm(d) / np.linalg.norm(plant.pi),
+                                                  rel=1e-12)
+    J, Jh = np.empty((4, 4)), np.empty((4, 4))
+    total = 0.0
+    for b in range(plant.pi.size // 10):
+        pseudo_inertia(np.ascontiguousarray(plant.pi[10 * b:10 * b + 10]), J)
+        pseudo_inertia(np.ascontiguousarray(wrong[10 * b:10 * b + 10]), Jh)
+        total += log_det_divergence(J, Jh)
+    assert np.isfinite(total)
+    assert sig["log_det_distance"][0] == pytest.approx(total, rel=1e-12)
+    m = res.metrics()
+    assert m["param_error_start"] == pytest.approx(sig["param_error"][0], rel=1e-12)
+    assert "log_det_distance_end" in m
+    _, _, truth = _run(robot.theta)
+    mt = truth.metrics()
+    assert mt["param_error_start"] == 0.0 and mt["log_det_distance_start"] == pytest.approx(
+        0.0, abs=1e-9)
+    flipped = robot.theta.copy()
+    flipped[0] = -flipped[0]  # a negative mass: not physical
+    sig = consistency_signals(plant, ctl, flipped[None, :])
+    assert sig["log_det_distance"][0] == np.inf

@@ -8,6 +8,10 @@ From the logged θ̂ (any adaptive law, any parameterization that gives bodies: 
   body is not physical (:data:`~ofsmc.robot.pseudo_inertia.NONPHYSICAL`);
 - ``body_mass_error``, ``body_com_error``, ``body_inertia_error`` (samples, bodies): the
   estimate's error in mass [kg], centre of mass [m] and rotational inertia about it [kg·m²];
+- ``param_error`` (samples,): ``‖π̂ − π‖ / ‖π‖``, the Euclidean distance of the full parameters
+  (relative), and ``log_det_distance`` (samples,): ``Σ_b d_ψ(J_b ‖ Ĵ_b)``, the log-det
+  divergence summed over bodies (inf where a body is not physical) — the two geometries'
+  distances to the truth, whatever the law;
 - ``param_distance`` (samples,): the distance in the law's own metric — ½ θ̃ᵀΓ⁻¹θ̃ for the
   gradient law, Σ d_ψ(J‖Ĵ)/γ for log-det — the parameter term of V;
 - ``base_error`` (samples,): ``‖R(π̂ − π)‖ / ‖R π‖``, the relative error of the *base*
@@ -59,11 +63,27 @@ def consistency_signals(plant_robot, controller, theta_hat: FloatArray) -> dict[
         mass, com, inertia = (np.empty(PI.shape[:2]) for _ in range(3))
         body_errors(PI, truth, mass, com, inertia)
         out.update(body_mass_error=mass, body_com_error=com, body_inertia_error=inertia)
+        out.update(_distances(PI, truth))
         out.update(_convergence(plant_robot, controller, PI.reshape(PI.shape[0], -1)))
     if plant_robot.parameterization is par:
         out["param_distance"] = np.asarray(adaptation.divergence(plant_robot.theta, theta_hat),
                                            dtype=float)
     return out
+
+
+def _distances(PI: FloatArray, truth: FloatArray) -> dict[str, FloatArray]:
+    """``param_error`` and ``log_det_distance`` over the run (module description)."""
+    from ofsmc.robot.pseudo_inertia import divergence_rows
+
+    flat = PI.reshape(PI.shape[0], -1)
+    pi = truth.ravel()
+    euclid = np.linalg.norm(flat - pi[None, :], axis=1) / max(float(np.linalg.norm(pi)), 1e-300)
+    logdet = np.zeros(PI.shape[0])
+    d = np.empty(PI.shape[0])
+    for b in range(PI.shape[1]):
+        divergence_rows(np.ascontiguousarray(truth[b]), np.ascontiguousarray(PI[:, b]), d)
+        logdet += d
+    return {"param_error": euclid, "log_det_distance": logdet}
 
 
 #: the stretch of the reference the prediction error is measured on: [0, 10] s, 200 samples

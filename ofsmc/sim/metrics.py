@@ -68,11 +68,9 @@ def compute_metrics(result, transient: float | None = None) -> dict[str, Any]:
         eig = s["pseudo_inertia_min_eig"]
         out["min_pseudo_inertia_eig"] = float(np.min(eig))
         out["nonphysical_samples"] = int(np.sum(np.any(eig < NONPHYSICAL, axis=1)))
-    for name in ("base_error", "prediction_error"):
+    for name in ("base_error", "prediction_error", "param_error", "log_det_distance",
+                 "param_distance"):
         if name in s and s[name].size:
             out[f"{name}_start"] = float(s[name][0])
             out[f"{name}_end"] = float(s[name][-1])
-    if "param_distance" in s and s["param_distance"].size:
-        out["param_distance_start"] = float(s["param_distance"][0])
-        out["param_distance_end"] = float(s["param_distance"][-1])
     return out
