@@ -10,8 +10,8 @@ From the logged θ̂ (any adaptive law, any parameterization that gives bodies: 
   estimate's error in mass [kg], centre of mass [m] and rotational inertia about it [kg·m²];
 - ``param_error`` (samples,): ``‖π̂ − π‖ / ‖π‖``, the Euclidean distance of the full parameters
   (relative), and ``log_det_distance`` (samples,): ``Σ_b d_ψ(J_b ‖ Ĵ_b)``, the log-det
-  divergence summed over bodies (inf where a body is not physical; NaN throughout when the
-  truth itself has a body on the cone's boundary, e.g. a massless one) — the two geometries'
+  divergence summed over bodies (inf where a body is not physical; not logged when the truth
+  itself has a body on the cone's boundary, e.g. a point mass) — the two geometries'
   distances to the truth, whatever the law;
 - ``param_distance`` (samples,): the distance in the law's own metric — ½ θ̃ᵀΓ⁻¹θ̃ for the
   gradient law, Σ d_ψ(J‖Ĵ)/γ for log-det — the parameter term of V;
@@ -84,7 +84,7 @@ def _distances(PI: FloatArray, truth: FloatArray) -> dict[str, FloatArray]:
     low = np.empty((1, PI.shape[1]))
     min_eigenvalues(np.ascontiguousarray(truth[None]), low)
     if not np.all(low > 0):  # a truth on the cone's boundary (a massless or repaired body)
-        return {"param_error": euclid, "log_det_distance": np.full(PI.shape[0], np.nan)}
+        return {"param_error": euclid}  # no log-det distance to it: not logged
     for b in range(PI.shape[1]):
         divergence_rows(np.ascontiguousarray(truth[b]), np.ascontiguousarray(PI[:, b]), d)
         logdet += d
