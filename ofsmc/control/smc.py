@@ -354,7 +354,7 @@ class SlidingModeController(Controller):
             from ofsmc.robot.momentum import filter_sample, regressors
 
             pred = self.adaptation.prediction
-            coef = pred.compiled(self.dt).coef[:4]
+            coef = self._prediction_coef()[:4]
             yp, yh = regressors(robot, q_meas, v, known=True)
             w_f, tau_f, st = filter_sample(self._prediction_state, yp, yh, coef)
             eps = tau_f - w_f @ np.append(theta, 1.0)
@@ -370,6 +370,13 @@ class SlidingModeController(Controller):
             self.theta_hat = self.adaptation.step(theta, Y, S, self.dt)
         return tau
 
+    def _prediction_coef(self) -> np.ndarray:
+        """The prediction filter's coefficients at ``dt``, made once (the Python paths)."""
+        coef = self.__dict__.get("_pred_coef")
+        if coef is None:
+            coef = self.__dict__["_pred_coef"] = self.adaptation.prediction.compiled(self.dt).coef
+        return coef
+
     def _composite(self) -> bool:
         return self.adaptation is not None and self.adaptation.prediction is not None
 
@@ -378,5 +385,5 @@ class SlidingModeController(Controller):
         if self._composite() and self._prediction_state is not None:
             from ofsmc.robot.momentum import filter_torque
 
-            a = self.adaptation.prediction.compiled(self.dt).coef[0]
+            a = self._prediction_coef()[0]
             self._prediction_state = filter_torque(self._prediction_state, tau, a)
