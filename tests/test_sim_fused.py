@@ -144,10 +144,10 @@ def test_joint_terms_in_theta_and_a_payload_match(controller) -> None:
     assert np.abs(a.signals["q"] - b.signals["q"]).max() <= 1e-9
 
 
-def test_a_batch_in_one_compiled_call_gives_each_run_alone(monkeypatch) -> None:
+def test_a_batch_side_by_side_gives_each_run_alone(monkeypatch) -> None:
     """simulate_many: runs of different controllers, seeds, durations and robots, one that
     diverges and one on the Pinocchio path (the SMO) — each result bit-identical to the run
-    alone, and the fused ones advanced together (one compiled call per chunk and signature)."""
+    alone, and the fused ones advanced side by side (chunk by chunk, interleaved)."""
     from ofsmc.scenarios import PAPER_NOISE
     from ofsmc.sim import fused, simulate_many
 
@@ -164,13 +164,15 @@ def test_a_batch_in_one_compiled_call_gives_each_run_alone(monkeypatch) -> None:
         plant, ctl, sim = build(scn)
         alone.append(simulate(plant, ctl, sim))
     calls = []
-    real = fused._chunk_many
-    monkeypatch.setattr(fused, "_chunk_many", lambda *a: calls.append(len(a[0])) or real(*a))
+    real = fused._chunk
+    monkeypatch.setattr(fused, "_chunk", lambda *a: calls.append(a[1]) or real(*a))
     runs = [(*build(scn), None) for scn in scns]
     together = simulate_many(runs)
     assert [r.meta["path"] for r in together] == [r.meta["path"] for r in alone]
     assert together[4].meta["path"] == "pinocchio" and together[5].status == "diverged"
-    assert max(calls) >= 3  # several loops advanced in one call
+    # interleaved: the first chunk of every fused run before any second chunk
+    firsts = [i for i, k1 in enumerate(calls) if k1 == 1]
+    assert len(firsts) == 5 and max(firsts) < min(i for i, k1 in enumerate(calls) if k1 > 1)
     for a, b in zip(alone, together, strict=True):
         assert (a.status, a.t_end) == (b.status, b.t_end)
         assert a.signals.keys() == b.signals.keys()

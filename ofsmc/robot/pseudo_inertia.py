@@ -28,9 +28,9 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["NONPHYSICAL", "body_errors", "box_guess", "divergence_rows", "gradient_matrix",
-           "log_det_divergence", "min_eigenvalues", "pi_from_pseudo", "pseudo_inertia",
-           "scaled_bodies"]
+__all__ = ["NONPHYSICAL", "body_errors", "box_guess", "cholesky4", "divergence_rows",
+           "gradient_matrix", "log_det_divergence", "min_eigenvalue_jacobi", "min_eigenvalues",
+           "pi_from_pseudo", "pseudo_inertia", "scaled_bodies"]
 
 #: a body counts as non-physical when its pseudo-inertia's smallest eigenvalue is below this
 #: [kg·m²] (not 0: a point mass, like the paper's, has a singular J, and rounding moves it)
@@ -82,41 +82,157 @@ def gradient_matrix(g, G):
 
 
 @njit(cache=True)
-def log_det_divergence(J, Jh):
-    """``d_ψ(J ‖ Ĵ)`` for positive definite J and Ĵ (``inf`` when Ĵ is not)."""
-    Lh = np.linalg.cholesky(Jh) if _is_pd(Jh) else np.zeros((4, 4))
-    if Lh[0, 0] == 0.0:
+def cholesky4(A, L):
+    """The lower Cholesky factor ``L`` of a symmetric 4×4 ``A`` in place of LAPACK's (no
+    allocation); ``False`` (L partly written) when a pivot is not positive: A is not positive
+    definite."""
+    for j in range(4):
+        s = A[j, j]
+        for k in range(j):
+            s -= L[j, k] * L[j, k]
+        if not s > 0.0:  # also NaN
+            return False
+        d = math.sqrt(s)
+        L[j, j] = d
+        for i in range(j + 1, 4):
+            t = A[i, j]
+            for k in range(j):
+                t -= L[i, k] * L[j, k]
+            L[i, j] = t / d
+        for i in range(j):
+            L[i, j] = 0.0
+    return True
+
+
+@njit(cache=True)
+def _divergence_factored(L, logdet, Jh, Lh):
+    """``d_ψ(J ‖ Ĵ)`` from J's Cholesky factor ``L`` and ``log det J``: inf when Ĵ is not
+    positive definite. tr(Ĵ⁻¹J) = ‖Lh⁻¹L‖_F², and Lh⁻¹L is lower triangular (forward
+    substitution, column by column)."""
+    if not cholesky4(Jh, Lh):
         return math.inf
-    L = np.linalg.cholesky(J)
     logdet_h = 0.0
-    logdet = 0.0
     for i in range(4):
         logdet_h += 2.0 * math.log(Lh[i, i])
-        logdet += 2.0 * math.log(L[i, i])
-    # tr(Ĵ⁻¹ J) = ‖Lh⁻¹ L‖_F²
-    X = np.linalg.solve(Lh, L)
     tr = 0.0
-    for i in range(4):
-        for j in range(4):
-            tr += X[i, j] * X[i, j]
+    x = np.empty(4)
+    for j in range(4):
+        for i in range(j, 4):
+            acc = L[i, j]
+            for k in range(j, i):
+                acc -= Lh[i, k] * x[k]
+            x[i] = acc / Lh[i, i]
+            tr += x[i] * x[i]
     return logdet_h - logdet + tr - 4.0
 
 
 @njit(cache=True)
-def _is_pd(J):
-    w = np.linalg.eigvalsh(J)
-    return w[0] > 0.0
+def log_det_divergence(J, Jh):
+    """``d_ψ(J ‖ Ĵ)`` for positive definite J and Ĵ (``inf`` when Ĵ is not)."""
+    L, Lh = np.empty((4, 4)), np.empty((4, 4))
+    if not cholesky4(J, L):
+        return math.inf if not cholesky4(Jh, Lh) else math.nan
+    logdet = 0.0
+    for i in range(4):
+        logdet += 2.0 * math.log(L[i, i])
+    return _divergence_factored(L, logdet, Jh, Lh)
+
+
+@njit(cache=True)
+def _orthonormalize(Q):
+    """Modified Gram–Schmidt on Q's columns (the warm start's basis stays orthonormal to
+    rounding however many samples it has been carried)."""
+    for j in range(4):
+        for k in range(j):
+            d = 0.0
+            for i in range(4):
+                d += Q[i, k] * Q[i, j]
+            for i in range(4):
+                Q[i, j] -= d * Q[i, k]
+        nrm = 0.0
+        for i in range(4):
+            nrm += Q[i, j] * Q[i, j]
+        nrm = math.sqrt(nrm)
+        for i in range(4):
+            Q[i, j] /= nrm
+
+
+@njit(cache=True)
+def min_eigenvalue_jacobi(J, Q, A):
+    """The smallest eigenvalue of a symmetric 4×4 ``J`` by cyclic Jacobi rotations started
+    from the basis ``Q`` (orthonormal columns; updated to J's eigenvectors, so the next,
+    nearby J of a log starts almost diagonal and needs about one sweep). ``A`` is scratch.
+    Jacobi's eigenvalues are accurate to rounding relative to ‖J‖ (tested against LAPACK)."""
+    _orthonormalize(Q)
+    for k in range(4):  # A = Qᵀ (J Q), J Q first into A's rows (read before overwritten)
+        for j in range(4):
+            t = 0.0
+            for m in range(4):
+                t += J[k, m] * Q[m, j]
+            A[k, j] = t
+    T = np.empty((4, 4))
+    for i in range(4):
+        for j in range(4):
+            T[i, j] = A[i, j]
+    for i in range(4):
+        for j in range(i, 4):
+            acc = 0.0
+            for k in range(4):
+                acc += Q[k, i] * T[k, j]
+            A[i, j] = acc
+            A[j, i] = acc
+    fro = 0.0
+    for i in range(4):
+        for j in range(4):
+            fro += A[i, j] * A[i, j]
+    for _ in range(16):  # converges quadratically; 16 sweeps is far more than ever needed
+        off = 0.0
+        for p in range(3):
+            for q in range(p + 1, 4):
+                off += A[p, q] * A[p, q]
+        if off <= 1e-28 * fro:  # each off-diagonal ≤ 1e-14 ‖J‖: λ moved by less (Weyl)
+            break
+        for p in range(3):
+            for q in range(p + 1, 4):
+                apq = A[p, q]
+                if apq == 0.0:
+                    continue
+                th = (A[q, q] - A[p, p]) / (2.0 * apq)
+                t = 1.0 / (abs(th) + math.sqrt(th * th + 1.0))
+                if th < 0.0:
+                    t = -t
+                c = 1.0 / math.sqrt(t * t + 1.0)
+                s = t * c
+                for k in range(4):  # A ← A P, Q ← Q P
+                    akp, akq = A[k, p], A[k, q]
+                    A[k, p], A[k, q] = c * akp - s * akq, s * akp + c * akq
+                    qkp, qkq = Q[k, p], Q[k, q]
+                    Q[k, p], Q[k, q] = c * qkp - s * qkq, s * qkp + c * qkq
+                for k in range(4):  # A ← Pᵀ A
+                    apk, aqk = A[p, k], A[q, k]
+                    A[p, k], A[q, k] = c * apk - s * aqk, s * apk + c * aqk
+    low = A[0, 0]
+    for i in range(1, 4):
+        low = min(low, A[i, i])
+    return low
 
 
 @njit(cache=True)
 def min_eigenvalues(PI, out):
     """The smallest eigenvalue of every body's pseudo-inertia at every sample:
-    ``PI`` (samples, bodies, 10) → ``out`` (samples, bodies)."""
-    J = np.empty((4, 4))
+    ``PI`` (samples, bodies, 10) → ``out`` (samples, bodies). Jacobi rotations warm-started
+    from the body's previous sample (:func:`min_eigenvalue_jacobi`): a log's bodies change
+    little from sample to sample."""
+    nb = PI.shape[1]
+    J, A = np.empty((4, 4)), np.empty((4, 4))
+    Q = np.zeros((nb, 4, 4))
+    for b in range(nb):
+        for i in range(4):
+            Q[b, i, i] = 1.0
     for k in range(PI.shape[0]):
-        for b in range(PI.shape[1]):
+        for b in range(nb):
             pseudo_inertia(PI[k, b], J)
-            out[k, b] = np.linalg.eigvalsh(J)[0]
+            out[k, b] = min_eigenvalue_jacobi(J, Q[b], A)
 
 
 @njit(cache=True)
@@ -148,12 +264,21 @@ def body_errors(PI, truth, mass, com, inertia):
 @njit(cache=True)
 def divergence_rows(p_true, P_hat, out):
     """``d_ψ(J(p_true) ‖ J(P_hat[k]))`` for every row k (inf where an estimate is not positive
-    definite)."""
-    J, Jh = np.empty((4, 4)), np.empty((4, 4))
+    definite; NaN for every row when the truth is not). The truth's factor once, each row a
+    4×4 Cholesky and a triangular solve: no allocation per row."""
+    J, Jh, L, Lh = np.empty((4, 4)), np.empty((4, 4)), np.empty((4, 4)), np.empty((4, 4))
     pseudo_inertia(p_true, J)
+    if not cholesky4(J, L):
+        for k in range(P_hat.shape[0]):
+            pseudo_inertia(P_hat[k], Jh)
+            out[k] = math.inf if not cholesky4(Jh, Lh) else math.nan
+        return
+    logdet = 0.0
+    for i in range(4):
+        logdet += 2.0 * math.log(L[i, i])
     for k in range(P_hat.shape[0]):
         pseudo_inertia(P_hat[k], Jh)
-        out[k] = log_det_divergence(J, Jh)
+        out[k] = _divergence_factored(L, logdet, Jh, Lh)
 
 
 def scaled_bodies(pi: np.ndarray, mass_factors, inertia_factors) -> np.ndarray:

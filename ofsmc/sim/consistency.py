@@ -91,6 +91,20 @@ def _distances(PI: FloatArray, truth: FloatArray) -> dict[str, FloatArray]:
     return {"param_error": euclid, "log_det_distance": logdet}
 
 
+_REGROUPS: dict[tuple, FloatArray] = {}
+
+
+def _regroup(robot) -> FloatArray:
+    """The base parameters' regrouping of ``robot`` (:func:`~ofsmc.robot.params.base`), once
+    per kinematics and gravity in a process (it costs ~3 ms, a run's finish a few)."""
+    key = (tuple(robot.kinematic_signature()), tuple(np.asarray(robot.model.gravity.linear)))
+    if key not in _REGROUPS:
+        if len(_REGROUPS) > 64:
+            _REGROUPS.clear()
+        _REGROUPS[key] = robot.with_parameterization("base").parameterization.regroup
+    return _REGROUPS[key]
+
+
 #: the stretch of the reference the prediction error is measured on: [0, 10] s, 200 samples
 PREDICTION_STRETCH = (10.0, 200)
 
@@ -99,7 +113,7 @@ def _convergence(plant_robot, controller, PI: FloatArray) -> dict[str, FloatArra
     """``base_error`` and ``prediction_error`` over the run (module description)."""
     pi = np.asarray(plant_robot.pi, dtype=float)
     D = PI - pi[None, :]
-    R = plant_robot.with_parameterization("base").parameterization.regroup
+    R = _regroup(plant_robot)
     base = R @ pi
     out = {"base_error": np.linalg.norm(D @ R.T, axis=1) / max(float(np.linalg.norm(base)),
                                                                 1e-300)}
@@ -117,6 +131,7 @@ def _convergence(plant_robot, controller, PI: FloatArray) -> dict[str, FloatArra
     G = Phi.T @ Phi
     scale = float(pi @ G @ pi)
     if scale > 0:
-        out["prediction_error"] = np.sqrt(np.maximum(np.einsum("ki,ij,kj->k", D, G, D), 0.0)
+        # row by row dᵀ G d as one matrix product (an einsum of this shape is 10× slower)
+        out["prediction_error"] = np.sqrt(np.maximum(np.sum((D @ G) * D, axis=1), 0.0)
                                           / scale)
     return out

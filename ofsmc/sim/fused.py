@@ -26,7 +26,6 @@ import time
 from dataclasses import dataclass
 from typing import NamedTuple
 
-import numba
 import numpy as np
 from numba import njit
 
@@ -182,39 +181,25 @@ def timed_chunks(plan: FusedPlan, logs: dict, n: int, progress=None):
 
 
 def timed_chunks_many(plans: list[FusedPlan], logs: list[dict], ns: list[int], progress=None):
-    """Several loops side by side: each chunk is **one** compiled call that advances every
-    unfinished loop by up to ``every`` samples (:func:`_chunk_many`), so a batch of a sweep's
-    rows pays the call's unpacking once per chunk, not once per row. Returns ``(codes, k_done,
-    wall)`` as arrays per loop, or raises ``KeyboardInterrupt`` with ``.k_done`` (a list)."""
+    """Several loops side by side, chunk by chunk: each chunk advances every unfinished loop
+    by up to ``every`` samples, one compiled call per loop (entering one costs ~12 µs, 0.1 % of
+    a chunk of 1000 samples; a numba typed list of the loops would save that but costs ~1 s of
+    compilation in every process, since numba does not cache its methods). Returns ``(codes,
+    k_done, wall)`` as arrays per loop, or raises ``KeyboardInterrupt`` with ``.k_done`` (a
+    list)."""
     m = len(plans)
     n_arr = np.asarray(ns, dtype=np.int64)
     codes, k_done = np.zeros(m, dtype=np.int64), np.zeros(m, dtype=np.int64)
     # chunks of ~1 % of the longest run but at least 1000 samples
     every = max(1000, int(n_arr.max()) // 100) if m else 1000
     total = int(n_arr.sum())
-    if m == 1:
-        # one loop: its kernel directly. A typed list's methods are compiled in every process
-        # (numba does not cache them: ~1 s, and a Ctrl-C during a compilation is lost)
-        args = fused_args(plans[0], logs[0])
+    args = [fused_args(plan, lg) for plan, lg in zip(plans, logs, strict=True)]
 
-        def advance(limit: int) -> None:
-            if codes[0] == 0 and k_done[0] < n_arr[0]:
-                codes[0], k_done[0] = _chunk(int(k_done[0]), min(limit, int(n_arr[0])), *args)
-    else:
-        groups: dict = {}  # a typed list per argument signature (a typed list holds one type)
-        for i, (plan, lg) in enumerate(zip(plans, logs, strict=True)):
-            args = fused_args(plan, lg)
-            key = str(numba.typeof(args))
-            groups.setdefault(key, ([], numba.typed.List()))
-            groups[key][0].append(i)
-            groups[key][1].append(args)
-
-        def advance(limit: int) -> None:
-            for idx, lst in groups.values():
-                sel = np.asarray(idx)
-                c, k = codes[sel].copy(), k_done[sel].copy()
-                _chunk_many(lst, limit, n_arr[sel], c, k)
-                codes[sel], k_done[sel] = c, k
+    def advance(limit: int) -> None:
+        for i in range(m):
+            if codes[i] == 0 and k_done[i] < n_arr[i]:
+                codes[i], k_done[i] = _chunk(int(k_done[i]), min(limit, int(n_arr[i])),
+                                             *args[i])
 
     from ofsmc._signals import raise_if_interrupted
 
@@ -234,17 +219,6 @@ def timed_chunks_many(plans: list[FusedPlan], logs: list[dict], ns: list[int], p
         err.wall = time.perf_counter() - wall0  # type: ignore[attr-defined]
         raise
     return codes, k_done, time.perf_counter() - wall0
-
-
-@njit(cache=True)
-def _chunk_many(args, limit, n, codes, k_done):
-    """Advance each loop of the batch to sample ``min(limit, n[i])`` unless it has stopped."""
-    for i in range(len(args)):
-        if codes[i] != 0 or k_done[i] >= n[i]:
-            continue
-        code, k = _chunk(k_done[i], min(limit, n[i]), *args[i])
-        codes[i] = code
-        k_done[i] = k
 
 
 @njit(cache=False)  # internal: compiled with its caller (see _numba_cache)

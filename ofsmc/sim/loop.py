@@ -233,8 +233,8 @@ def simulate(plant_robot, controller: Controller, config: SimConfig | None = Non
 def simulate_many(runs: list[tuple], *, progress: Callable[[int, int], None] | None = None
                   ) -> list[Result]:
     """Run several closed loops ``(plant_robot, controller, config, meta[, plant])``; those on the
-    compiled path go through **one** compiled call per chunk (their loops side by side in
-    :func:`ofsmc.sim.fused.timed_chunks_many`), the others one after the other. The results are
+    compiled path advance side by side, chunk by chunk (:func:`ofsmc.sim.fused.
+    timed_chunks_many`), the others one after the other. The results are
     those :func:`simulate` gives each run alone (the same arithmetic, sample by sample).
     ``progress(k, n)`` follows the compiled batch. An interrupt marks every unfinished run
     ``interrupted`` (logs kept)."""
