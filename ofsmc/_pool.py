@@ -35,7 +35,8 @@ def run_in_pool(func, items, workers: int, each) -> None:
 
 
 def worker_init() -> None:
-    """A worker process: one OpenBLAS thread (2 cores, many processes); Ctrl-C is the parent's
+    """A worker process: one OpenBLAS thread and one thread for ``simulate_many``'s loops (2
+    cores, many processes); Ctrl-C is the parent's
     to handle (it stops the pool); and the worker dies with its parent, even after SIGKILL."""
     import signal
 
@@ -43,6 +44,7 @@ def worker_init() -> None:
     signal.signal(signal.SIGTERM, signal.SIG_DFL)  # the pool's terminate() must end the worker
     die_with_parent()
     os.environ["OPENBLAS_NUM_THREADS"] = "1"
+    os.environ["OFSMC_THREADS"] = "1"  # simulate_many's loops: the pool is the parallelism
     try:
         from threadpoolctl import threadpool_limits
 

@@ -35,6 +35,10 @@ def _add_model_options(p: argparse.ArgumentParser, *, bench: bool = False) -> No
                    help="simulation path: the fused compiled loop where supported (auto, the "
                    "default), Pinocchio's calls every step, or compiled (an error if "
                    "unsupported)")
+    p.add_argument("--integrator", choices=("rk4", "rk2", "euler"),
+                   help="the plant's integrator: rk4 (default; ~3e-11 rad error at 1 ms on "
+                   "panda), rk2 (explicit midpoint) or euler (semi-implicit, MuJoCo's default; "
+                   "~1e-3 rad at 1 ms)")
 
 
 def _lock_option(text: str | None) -> tuple[str, ...] | None:
@@ -75,7 +79,7 @@ def get_argument_parser() -> argparse.ArgumentParser:
     p.add_argument("--params", help="parameterization: full, masses, payload, base")
     p.add_argument("--duration", type=float, help="[s]")
     p.add_argument("--dt", type=float, help="control period [s]")
-    p.add_argument("--substeps", type=int, help="RK4 steps per control period")
+    p.add_argument("--substeps", type=int, help="integrator steps per control period")
     p.add_argument("--noise", help="'paper' (σ_q = 1e-3 rad, σ_τ = 0.5 N·m), 'none', or "
                    "SIGMA_Q,SIGMA_TAU")
     p.add_argument("--counts-per-rev", type=int, help="encoder quantization")
@@ -279,7 +283,7 @@ def _scenario_from_args(args: argparse.Namespace):
         settings.append(("controller.adaptation.law", args.adaptation, "--adaptation"))
     if args.reference:
         settings.append(("reference.kind", args.reference, "--reference"))
-    for name in ("duration", "dt", "substeps", "seed", "path"):
+    for name in ("duration", "dt", "substeps", "seed", "path", "integrator"):
         if getattr(args, name) is not None:
             settings.append((f"sim.{name}", getattr(args, name), f"--{name}"))
     if args.noise is not None:
@@ -755,7 +759,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
                      plants=tuple(x.lower() for x in _names("plants",
                                                             args.plants or "pinocchio")),
                      adaptation=(None if args.adaptation is None
-                                 else _names("adaptation", args.adaptation)))
+                                 else _names("adaptation", args.adaptation)),
+                     integrator=args.integrator or "rk4")
     if args.scheduler:
         from ofsmc.bench.executors import check_address
 

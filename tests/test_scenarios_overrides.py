@@ -138,6 +138,7 @@ CASES: dict[str, tuple[dict, str]] = {
     "sim.max_velocity": ({"sim__v0": "0.1,0.1,0.1"}, "0.05"),
     "sim.max_log_bytes": ({}, "10"),
     "sim.path": ({}, "pinocchio"),
+    "sim.integrator": ({}, "euler"),
     "theta_true": ({}, "2,2,2"),
     "theta_hat_factor": ({}, "0.5"),
     "theta_hat_guess": ({"params": "full"}, "box"),

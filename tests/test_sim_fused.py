@@ -180,6 +180,42 @@ def test_a_batch_side_by_side_gives_each_run_alone(monkeypatch) -> None:
             np.testing.assert_array_equal(a.signals[key], b.signals[key], err_msg=key)
 
 
+def test_a_batch_on_threads_is_the_batch_on_one_bit_for_bit(monkeypatch) -> None:
+    """simulate_many(threads=…): the loops (and their finish) on several threads give every
+    signal and metric of one thread bit for bit; the default follows OFSMC_THREADS; a count
+    that is not a whole number ≥ 1 is refused by name."""
+    from ofsmc.scenarios import PAPER_NOISE
+    from ofsmc.sim import simulate_many
+
+    def runs():
+        out = []
+        for seed, params in ((1, "full"), (2, "masses"), (3, "full"), (4, "masses"),
+                             (5, "full")):
+            scn = dataclasses.replace(default_scenario("panda", "aofbsmc", params=params),
+                                      sim=SimConfig(duration=0.6 + 0.1 * seed,
+                                                    noise=PAPER_NOISE, seed=seed))
+            out.append((*build(scn), None))
+        return out
+
+    one = simulate_many(runs(), threads=1)
+    three = simulate_many(runs(), threads=3)
+    monkeypatch.setenv("OFSMC_THREADS", "2")
+    env = simulate_many(runs())
+    assert [r.meta["batch"]["threads"] for r in (one[0], three[0], env[0])] == [1, 3, 2]
+    for a, b, c in zip(one, three, env, strict=True):
+        assert a.signals.keys() == b.signals.keys() == c.signals.keys()
+        for key in a.signals:
+            np.testing.assert_array_equal(a.signals[key], b.signals[key], err_msg=key)
+            np.testing.assert_array_equal(a.signals[key], c.signals[key], err_msg=key)
+        assert repr(a.metrics()) == repr(b.metrics())  # (a NaN is not == itself)
+    for bad in (0, 1.5, True):
+        with pytest.raises(ConfigError, match=f"threads={bad!r} must be a whole number"):
+            simulate_many(runs()[:1], threads=bad)
+    monkeypatch.setenv("OFSMC_THREADS", "two")
+    with pytest.raises(ConfigError, match="OFSMC_THREADS='two' must be a whole number"):
+        simulate_many(runs()[:1])
+
+
 @pytest.mark.parametrize("scenario", ["fig4", "fig6-model-4"])
 def test_both_paths_start_every_observer_at_the_same_state(scenario) -> None:
     """q0 ≠ q_d(0): the linear observer (9) and the model-based one (26) start at ê(0) =

@@ -86,6 +86,7 @@ class BenchRow:
     path: str = "auto"
     plant: str = "pinocchio"
     adaptation: str | None = None
+    integrator: str = "rk4"
 
     def __post_init__(self) -> None:
         from ofsmc.control.registry import ADAPTATION_LAWS, REGISTRY
@@ -105,6 +106,15 @@ class BenchRow:
             raise ConfigError(f"path={self.path!r} must be one of {', '.join(PATHS)}")
         if self.plant not in ENGINES:
             raise ConfigError(f"plant={self.plant!r} must be one of {', '.join(ENGINES)}")
+        from ofsmc.sim.kernels import INTEGRATORS
+        from ofsmc.sim.mujoco_plant import MUJOCO_INTEGRATORS
+
+        if self.integrator not in INTEGRATORS:
+            raise ConfigError(f"integrator={self.integrator!r} must be one of "
+                              f"{', '.join(INTEGRATORS)}")
+        if self.plant == "mujoco" and self.integrator not in MUJOCO_INTEGRATORS:
+            raise ConfigError(f"integrator={self.integrator!r}: the MuJoCo plant integrates "
+                              f"with {' or '.join(MUJOCO_INTEGRATORS)}")
         if self.lock is not None:
             object.__setattr__(self, "lock", tuple(self.lock))
         checks = ((self.duration > 0, "duration", "> 0"), (self.dt > 0, "dt", "> 0"),
@@ -191,7 +201,8 @@ def make_rows(robots, controllers, *, seeds: int = 1, noise=(0.0,), mismatch=(1.
               payload=(0.0,), duration: float = 8.0, dt: float = 1e-3,
               lock: tuple[str, ...] | None = None, friction: bool = False,
               armature: bool = False, repair_inertia: bool = False,
-              path: str = "auto", plants=("pinocchio",), adaptation=None) -> list[BenchRow]:
+              path: str = "auto", plants=("pinocchio",), adaptation=None,
+              integrator: str = "rk4") -> list[BenchRow]:
     """The full product, robot-major, after checking every robot name (and that MuJoCo is
     installed when a row needs it). ``adaptation`` (laws) multiplies the adaptive
     controllers' rows; ``None`` leaves each its default law. Laws given with no adaptive
@@ -224,7 +235,7 @@ def make_rows(robots, controllers, *, seeds: int = 1, noise=(0.0,), mismatch=(1.
             raise ConfigError(f"unknown robot {robot!r}; expected one of "
                               f"{', '.join(known_robots())} or a URDF path")
     return [BenchRow(r, c, s, float(n), float(m), float(p), duration, dt, lock, friction,
-                     armature, repair_inertia, path, e, a)
+                     armature, repair_inertia, path, e, a, integrator)
             for r in robots for e in plants for c in controllers for a in laws[c]
             for n in noise for m in mismatch for p in payload for s in range(seeds)]
 
@@ -257,7 +268,7 @@ def _scenario(row: BenchRow, *, limits: bool = True):
     elif row.noise > 0:  # for the cache key: the level is in the row, the limits in the files
         noise = NoiseConfig(sigma_q=row.noise * 1e-3)
     sim = dataclasses.replace(scn.sim, duration=row.duration, dt=row.dt, seed=row.seed,
-                              noise=noise, path=row.path)
+                              noise=noise, path=row.path, integrator=row.integrator)
     from ofsmc.sim import PlantConfig
 
     return dataclasses.replace(scn, controller=spec, sim=sim, payload=row.payload,
@@ -279,7 +290,7 @@ def run_batch(rows: list[BenchRow]) -> list[dict[str, Any]]:
         plant, controller, sim = build(scn)
         runs.append((plant, controller, sim, {"scenario": scn.to_dict(),
                                               "scenario_name": scn.name}, scn.plant))
-    results = simulate_many(runs)
+    results = simulate_many(runs, threads=1)  # the executor's workers are the parallelism
     return [_table_row(row, result, result.meta["wall_time"])
             for row, result in zip(rows, results, strict=True)]
 

@@ -599,7 +599,7 @@ def _to_child(R, P, i, w0, w1, w2, v0, v1, v2):
             R[i, 0, 2] * t0 + R[i, 1, 2] * t1 + R[i, 2, 2] * t2)
 
 
-@njit(cache=False)  # internal: compiled with its caller (see _numba_cache)
+@njit(cache=False, inline="always")  # internal: compiled with its caller (see _numba_cache)
 def aba_ws(kin, pi, g, armature, v, tau, out, ws):
     """:func:`aba_kin` on ``kin = (parent, kind, axis, R, P)`` in the caller's workspace
     ``ws`` (:func:`aba_workspace`; no allocation: the loop's form).
@@ -722,7 +722,7 @@ def aba_ws(kin, pi, g, armature, v, tau, out, ws):
 
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def quadratic_mass_form(parent, kind, axis, rot, pos, pi, armature, Q, S, out):
     """``out[k] = S_kᵀ M(q_k) S_k`` (one RNEA pass per row: ``M s = RNEA(q, 0, s)`` without
     gravity)."""

@@ -217,7 +217,7 @@ def min_eigenvalue_jacobi(J, Q, A):
     return low
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def min_eigenvalues(PI, out):
     """The smallest eigenvalue of every body's pseudo-inertia at every sample:
     ``PI`` (samples, bodies, 10) → ``out`` (samples, bodies). Jacobi rotations warm-started
@@ -235,7 +235,7 @@ def min_eigenvalues(PI, out):
             out[k, b] = min_eigenvalue_jacobi(J, Q[b], A)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def body_errors(PI, truth, mass, com, inertia):
     """Per sample and body, the estimate's error in mass [kg], centre of mass [m] and
     rotational inertia about the centre of mass [kg·m², Frobenius norm]."""
@@ -261,7 +261,7 @@ def body_errors(PI, truth, mass, com, inertia):
             inertia[k, b] = math.sqrt(ie)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def divergence_rows(p_true, P_hat, out):
     """``d_ψ(J(p_true) ‖ J(P_hat[k]))`` for every row k (inf where an estimate is not positive
     definite; NaN for every row when the truth is not). The truth's factor once, each row a

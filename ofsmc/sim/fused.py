@@ -4,7 +4,8 @@ Pinocchio model (:mod:`ofsmc.dynamics.tree`).
 One compiled call runs a chunk of samples — sensor (the same seeded noise draws as the Pinocchio
 path, quantization, delay), velocity source (true, backward difference, Levant, the linear
 observer (9) exactly discretized, or with its model's acceleration (26)), the law (SMC (3), ASMC
-(15)–(17), OFBSMC (8), AOFBSMC (21)–(22), computed torque or PD+), torque saturation, RK4 plant
+(15)–(17), OFBSMC (8), AOFBSMC (21)–(22), computed torque or PD+), torque saturation, the plant
+(RK4, the midpoint rule or semi-implicit Euler)
 with joint friction, logging and the divergence check — and Python only loops over chunks (about
 1 % of the run each, at least 1000 samples), so the progress bar and Ctrl-C still work. The laws
 are the one compiled control sample the real-time :meth:`Controller.step
@@ -35,7 +36,7 @@ from ofsmc.dynamics import tree as T
 from ofsmc.observers.base import ReferenceSample
 from ofsmc.observers.kernels import MEASURED
 from ofsmc.robot.params import COULOMB_VELOCITY
-from ofsmc.sim.kernels import combine, stage
+from ofsmc.sim.kernels import INTEGRATORS, combine, euler_update, midpoint_update, stage
 
 __all__ = ["FusedPlan", "Logs", "fused_args", "fused_support", "plan_fused", "run_fused",
            "timed_chunks", "timed_chunks_many"]
@@ -70,7 +71,9 @@ class Sensing(NamedTuple):
 
 
 class Run(NamedTuple):
-    """The reference at every sample, the period, RK4's step and substeps, the bounds."""
+    """The reference at every sample, the period, the integrator's step, substeps and code
+    (its position in :data:`~ofsmc.sim.kernels.INTEGRATORS`: 0 RK4, 1 midpoint, 2 Euler),
+    the bounds."""
 
     QD: np.ndarray
     QDD: np.ndarray
@@ -80,6 +83,7 @@ class Run(NamedTuple):
     substeps: int
     qmax2: float
     vmax2: float
+    integrator: int
 
 
 class PlantState(NamedTuple):
@@ -147,7 +151,8 @@ def plan_fused(plant, controller, cfg, sensor, q0, v0) -> FusedPlan:
                         0.0 if res is None else float(res), delay,
                         sample.vel == MEASURED),
         run=Run(QD, QDD, QDDD, cfg.dt, cfg.dt / cfg.substeps, int(cfg.substeps),
-                cfg.max_position ** 2, cfg.max_velocity ** 2),
+                cfg.max_position ** 2, cfg.max_velocity ** 2,
+                list(INTEGRATORS).index(cfg.integrator)),
         state=PlantState(q0.copy(), v0.copy(), np.zeros((delay + 1, nv)),
                          np.zeros(1, dtype=np.int64)),
         sample=sample, limits=controller.limits, nv=nv, p=sample.p)
@@ -180,13 +185,16 @@ def timed_chunks(plan: FusedPlan, logs: dict, n: int, progress=None):
     return int(codes[0]), int(k_done[0]), wall
 
 
-def timed_chunks_many(plans: list[FusedPlan], logs: list[dict], ns: list[int], progress=None):
+def timed_chunks_many(plans: list[FusedPlan], logs: list[dict], ns: list[int], progress=None,
+                      threads: int = 1):
     """Several loops side by side, chunk by chunk: each chunk advances every unfinished loop
     by up to ``every`` samples, one compiled call per loop (entering one costs ~12 µs, 0.1 % of
     a chunk of 1000 samples; a numba typed list of the loops would save that but costs ~1 s of
-    compilation in every process, since numba does not cache its methods). Returns ``(codes,
-    k_done, wall)`` as arrays per loop, or raises ``KeyboardInterrupt`` with ``.k_done`` (a
-    list)."""
+    compilation in every process, since numba does not cache its methods). With ``threads``
+    > 1 the loops of a chunk run on that many threads (the compiled loop releases the GIL):
+    each loop's arithmetic is its own, so the results are those of one thread, bit for bit.
+    Returns ``(codes, k_done, wall)`` as arrays per loop, or raises ``KeyboardInterrupt`` with
+    ``.k_done`` (a list) once the chunks in flight have ended."""
     m = len(plans)
     n_arr = np.asarray(ns, dtype=np.int64)
     codes, k_done = np.zeros(m, dtype=np.int64), np.zeros(m, dtype=np.int64)
@@ -194,12 +202,33 @@ def timed_chunks_many(plans: list[FusedPlan], logs: list[dict], ns: list[int], p
     every = max(1000, int(n_arr.max()) // 100) if m else 1000
     total = int(n_arr.sum())
     args = [fused_args(plan, lg) for plan, lg in zip(plans, logs, strict=True)]
+    pool = None
+    if threads > 1 and m > 1:
+        from concurrent.futures import ThreadPoolExecutor
+
+        pool = ThreadPoolExecutor(min(threads, m), thread_name_prefix="ofsmc-loop")
+
+    def one(i: int, limit: int) -> None:
+        codes[i], k_done[i] = _chunk(int(k_done[i]), min(limit, int(n_arr[i])), *args[i])
 
     def advance(limit: int) -> None:
-        for i in range(m):
-            if codes[i] == 0 and k_done[i] < n_arr[i]:
-                codes[i], k_done[i] = _chunk(int(k_done[i]), min(limit, int(n_arr[i])),
-                                             *args[i])
+        active = [i for i in range(m) if codes[i] == 0 and k_done[i] < n_arr[i]]
+        if pool is None or len(active) < 2:
+            for i in active:
+                one(i, limit)
+            return
+        futures = [pool.submit(one, i, limit) for i in active]
+        try:
+            for f in futures:
+                f.result()
+        except KeyboardInterrupt:
+            from concurrent.futures import wait
+
+            from ofsmc._signals import deferred_interrupts
+
+            with deferred_interrupts("the chunks in flight"):  # their k_done must be final
+                wait(futures)
+            raise
 
     from ofsmc._signals import raise_if_interrupted
 
@@ -218,32 +247,62 @@ def timed_chunks_many(plans: list[FusedPlan], logs: list[dict], ns: list[int], p
         err.k_done = k_done.tolist() if m > 1 else int(k_done[0])  # type: ignore[attr-defined]
         err.wall = time.perf_counter() - wall0  # type: ignore[attr-defined]
         raise
+    finally:
+        if pool is not None:
+            pool.shutdown(wait=True)
     return codes, k_done, time.perf_counter() - wall0
 
 
-@njit(cache=False)  # internal: compiled with its caller (see _numba_cache)
+@njit(cache=False, inline="always")  # internal: compiled with its caller (see _numba_cache)
 def _accel(pl, q, v, tau, out, R, P, net, ws):
     """The plant's acceleration under the held torque minus its joint friction."""
-    for i in range(q.size):
-        net[i] = tau[i]
-        if pl.friction:
-            net[i] -= pl.damping[i] * v[i] + pl.coulomb[i] * math.tanh(v[i] / COULOMB_VELOCITY)
     tr = pl.tree
     T.joint_transforms(tr.parent, tr.kind, tr.axis, tr.rot, tr.pos, q, R, P)
-    T.aba_ws((tr.parent, tr.kind, tr.axis, R, P), pl.pi, tr.g, pl.armature, v, net, out, ws)
+    held = tau
+    if pl.friction:
+        for i in range(q.size):
+            net[i] = tau[i] - (pl.damping[i] * v[i]
+                               + pl.coulomb[i] * math.tanh(v[i] / COULOMB_VELOCITY))
+        held = net
+    T.aba_ws((tr.parent, tr.kind, tr.axis, R, P), pl.pi, tr.g, pl.armature, v, held, out, ws)
 
 
-@njit(cache=True)
+@njit(cache=False, inline="always")  # internal: compiled with its caller (see _numba_cache)
+def _plant_step(pl, code, q, v, ta, h, Qs, Vs, As, R, P, net, ws):
+    """One step of the plant's integrator (``code``: 0 RK4, 1 the midpoint rule, 2
+    semi-implicit Euler) of ``(q, v)`` in place with ``ta`` held: the Pinocchio path's stage
+    arithmetic (:mod:`ofsmc.sim.kernels`), its accelerations from one call site (one inlined
+    copy of the dynamics)."""
+    n = q.size
+    stages = 4 if code == 0 else (2 if code == 1 else 1)
+    for i in range(n):
+        Qs[0, i] = q[i]
+        Vs[0, i] = v[i]
+    for st in range(stages):
+        _accel(pl, Qs[st], Vs[st], ta, As[st], R, P, net, ws)
+        if st < stages - 1:
+            c = h if st == 2 else 0.5 * h
+            stage(q, v, Vs[st], As[st], c, Qs[st + 1], Vs[st + 1])
+    if code == 0:
+        combine(q, v, Vs[1], Vs[2], Vs[3], As[0], As[1], As[2], As[3], h, Qs[0], Vs[0])
+    elif code == 1:
+        midpoint_update(q, v, Vs[1], As[1], h, Qs[0], Vs[0])
+    else:
+        euler_update(q, v, As[0], h, Qs[0], Vs[0])
+    for i in range(n):
+        q[i] = Qs[0, i]
+        v[i] = Vs[0, i]
+
+
+@njit(cache=True, nogil=True)
 def _chunk(k0, k1, pl, se, run, st, ctl, lim, L):
     """Samples ``[k0, k1)``: sensor → the compiled control sample → logs → RK4 plant."""
     F, I, X, XI, W, out = ctl
     c, s, w, o = unpack(F, I, X, XI, W, out)
     q, v = st.q, st.v
     n = q.size
-    qm, ta, qs, vs = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
-    a1, a2, a3, a4 = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
-    q2, v2, q3, v3, q4, v4 = (np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n),
-                              np.empty(n))
+    qm, ta = np.empty(n), np.empty(n)
+    Qs, Vs, As = np.empty((4, n)), np.empty((4, n)), np.empty((4, n))  # RK4's stages
     R, P, net = np.empty((n, 3, 3)), np.empty((n, 3)), np.empty(n)
     ws = T.aba_workspace(n)  # the plant's: the dynamics allocate nothing per sample
     none = np.zeros(0)
@@ -291,21 +350,10 @@ def _chunk(k0, k1, pl, se, run, st, ctl, lim, L):
             if L.q_hat.shape[0] > 0:
                 L.q_hat[k, i] = o.q_hat[i]
                 L.v_hat[k, i] = o.v_hat[i]
-        # -------------------------------------------------- plant: RK4 substeps
+        # -------------------------------------------------- plant: the integrator's substeps
         h = run.h
-        for _ in range(run.substeps):  # RK4, the same stage arithmetic as the Pinocchio path
-            hh = 0.5 * h
-            _accel(pl, q, v, ta, a1, R, P, net, ws)
-            stage(q, v, v, a1, hh, q2, v2)
-            _accel(pl, q2, v2, ta, a2, R, P, net, ws)
-            stage(q, v, v2, a2, hh, q3, v3)
-            _accel(pl, q3, v3, ta, a3, R, P, net, ws)
-            stage(q, v, v3, a3, h, q4, v4)
-            _accel(pl, q4, v4, ta, a4, R, P, net, ws)
-            combine(q, v, v2, v3, v4, a1, a2, a3, a4, h, qs, vs)
-            for i in range(n):
-                q[i] = qs[i]
-                v[i] = vs[i]
+        for _ in range(run.substeps):
+            _plant_step(pl, run.integrator, q, v, ta, h, Qs, Vs, As, R, P, net, ws)
         qq = 0.0
         vv = 0.0
         for i in range(n):

@@ -1,10 +1,11 @@
 r"""The closed loop: a discrete controller at period dt (zero-order hold) on a continuous plant.
 
 Between samples the plant :math:`M(q)\ddot q + C(q,\dot q)\dot q + g(q) = \tau` (its true
-parameters, forward dynamics by ``pin.aba``) is integrated by fixed-step RK4 with ``substeps``
-steps per sample. Measurements are taken at the samples. A non-finite state or one beyond the
-bounds stops the run with status ``diverged``; Ctrl-C stops it with ``interrupted``; in both
-cases the log up to that sample is kept.
+parameters, forward dynamics by ``pin.aba``) is integrated with ``substeps`` fixed steps per
+sample of RK4 (the default), the explicit midpoint rule (``"rk2"``) or semi-implicit Euler
+(``"euler"``, MuJoCo's default): :attr:`SimConfig.integrator`. Measurements are taken at the
+samples. A non-finite state or one beyond the bounds stops the run with status ``diverged``;
+Ctrl-C stops it with ``interrupted``; in both cases the log up to that sample is kept.
 """
 
 from __future__ import annotations
@@ -26,7 +27,14 @@ from ofsmc._validation import FloatArray, as_vector, require_positive
 from ofsmc.control.base import Controller
 from ofsmc.errors import ConfigError, MeasurementError, ShapeError
 from ofsmc.robot.params import COULOMB_VELOCITY
-from ofsmc.sim.kernels import combine, minus_friction, stage
+from ofsmc.sim.kernels import (
+    INTEGRATORS,
+    combine,
+    euler_update,
+    midpoint_update,
+    minus_friction,
+    stage,
+)
 from ofsmc.sim.mujoco_plant import as_plant_config
 from ofsmc.sim.result import Result
 from ofsmc.sim.sensors import NoiseConfig, Sensor
@@ -44,7 +52,13 @@ class SimConfig:
     """How to run the loop.
 
     Attributes:
-        duration: [s]. dt: control period [s] (paper: 1 ms). substeps: RK4 steps per sample.
+        duration: [s]. dt: control period [s] (paper: 1 ms). substeps: integrator steps per
+            sample.
+        integrator: the plant's, ``"rk4"`` (default; 4th order, four forward dynamics per
+            step: a plant error of ~3e-11 rad at 1 ms on Panda), ``"rk2"`` (the explicit
+            midpoint rule: 2nd order, two) or ``"euler"`` (semi-implicit Euler, MuJoCo's
+            default: 1st order, one; ~1e-3 rad at 1 ms). The measured work-precision curves:
+            ``benchmarks/work_precision.py``. The MuJoCo plant has RK4 and Euler.
         seed: seed of every random draw (noise).
         noise: :class:`NoiseConfig`.
         q0, v0: initial state [rad], [rad/s] (default: the reference at t = 0, at rest).
@@ -68,10 +82,14 @@ class SimConfig:
     max_velocity: float = 1e4
     max_log_bytes: float = 4e9
     path: str = "auto"
+    integrator: str = "rk4"
 
     def __post_init__(self) -> None:
         if self.path not in PATHS:
             raise ConfigError(f"path={self.path!r} must be one of {', '.join(PATHS)}")
+        if self.integrator not in INTEGRATORS:
+            raise ConfigError(f"integrator={self.integrator!r} must be one of "
+                              f"{', '.join(INTEGRATORS)}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int | np.integer) \
                 or self.seed < 0:
             raise ConfigError(f"seed={self.seed!r} must be a whole number ≥ 0")
@@ -100,7 +118,10 @@ class Plant:
     wrists of 1e-4 kg·m²) make the plant far too stiff for RK4 at 1 ms.
     """
 
-    def __init__(self, robot, friction: bool | None = None) -> None:
+    def __init__(self, robot, friction: bool | None = None, integrator: str = "rk4") -> None:
+        if integrator not in INTEGRATORS:
+            raise ConfigError(f"integrator={integrator!r} must be one of {', '.join(INTEGRATORS)}")
+        self.integrator = integrator
         self.robot = robot
         self.nv = robot.nv
         self._model, self._data = robot.model, robot.data
@@ -136,16 +157,21 @@ class Plant:
             tau = net
         return pin.aba(self._model, self._data, qp, v, tau)
 
-    def rk4(self, q: FloatArray, v: FloatArray, tau: FloatArray, h: float
-            ) -> tuple[FloatArray, FloatArray]:
-        """One RK4 step of length ``h`` [s] with ``tau`` held."""
+    def _dynamics(self):
+        """``f(q, v, τ)``: ``pin.aba`` directly where nothing is added to it."""
         if self._angles and not self._friction:
             model, data, aba = self._model, self._data, pin.aba
 
             def f(q_, v_, tau_):
                 return aba(model, data, q_, v_, tau_)
-        else:
-            f = self.accel
+
+            return f
+        return self.accel
+
+    def rk4(self, q: FloatArray, v: FloatArray, tau: FloatArray, h: float
+            ) -> tuple[FloatArray, FloatArray]:
+        """One RK4 step of length ``h`` [s] with ``tau`` held."""
+        f = self._dynamics()
         h2 = 0.5 * h
         empty, n = np.empty, q.size
         q2, v2, q3, v3, q4, v4, qn, vn = (empty(n) for _ in range(8))
@@ -159,21 +185,42 @@ class Plant:
         combine(q, v, v2, v3, v4, a1, a2, a3, a4, h, qn, vn)
         return qn, vn
 
+    def rk2(self, q: FloatArray, v: FloatArray, tau: FloatArray, h: float
+            ) -> tuple[FloatArray, FloatArray]:
+        """One step of the explicit midpoint rule of length ``h`` [s] with ``tau`` held."""
+        f = self._dynamics()
+        empty, n = np.empty, q.size
+        q2, v2, qn, vn = (empty(n) for _ in range(4))
+        a1 = f(q, v, tau)
+        stage(q, v, v, a1, 0.5 * h, q2, v2)
+        midpoint_update(q, v, v2, f(q2, v2, tau), h, qn, vn)
+        return qn, vn
+
+    def euler(self, q: FloatArray, v: FloatArray, tau: FloatArray, h: float
+              ) -> tuple[FloatArray, FloatArray]:
+        """One semi-implicit Euler step of length ``h`` [s] with ``tau`` held."""
+        qn, vn = np.empty(q.size), np.empty(q.size)
+        euler_update(q, v, self._dynamics()(q, v, tau), h, qn, vn)
+        return qn, vn
+
     engine = "pinocchio"
 
     def advance(self, q: FloatArray, v: FloatArray, tau: FloatArray, dt: float,
                 substeps: int) -> tuple[FloatArray, FloatArray]:
-        """The state after one sample of ``dt`` with ``tau`` held (``substeps`` RK4 steps)."""
+        """The state after one sample of ``dt`` with ``tau`` held (``substeps`` steps of the
+        plant's integrator)."""
         h = dt / substeps
+        step = getattr(self, self.integrator)
         for _ in range(substeps):
-            q, v = self.rk4(q, v, tau, h)
+            q, v = step(q, v, tau, h)
         return q, v
 
     def describe(self) -> dict[str, Any]:
         """What the result files record of this plant."""
         import pinocchio
 
-        return {"engine": "pinocchio", "version": pinocchio.__version__, "integrator": "RK4",
+        return {"engine": "pinocchio", "version": pinocchio.__version__,
+                "integrator": INTEGRATOR_NAMES[self.integrator],
                 "friction": self._friction,
                 "effects": {"damping": self._damping.tolist() if self._friction else None,
                             "coulomb": self._coulomb.tolist() if self._friction else None}}
@@ -230,27 +277,35 @@ def simulate(plant_robot, controller: Controller, config: SimConfig | None = Non
     return _finish(prep, *outcome, progress=progress)
 
 
-def simulate_many(runs: list[tuple], *, progress: Callable[[int, int], None] | None = None
-                  ) -> list[Result]:
+def simulate_many(runs: list[tuple], *, progress: Callable[[int, int], None] | None = None,
+                  threads: int | None = None) -> list[Result]:
     """Run several closed loops ``(plant_robot, controller, config, meta[, plant])``; those on the
     compiled path advance side by side, chunk by chunk (:func:`ofsmc.sim.fused.
     timed_chunks_many`), the others one after the other. The results are
     those :func:`simulate` gives each run alone (the same arithmetic, sample by sample).
     ``progress(k, n)`` follows the compiled batch. An interrupt marks every unfinished run
-    ``interrupted`` (logs kept)."""
+    ``interrupted`` (logs kept).
+
+    ``threads``: the compiled loops run on this many threads (they release the GIL), so a
+    batch uses the cores of one process; default: the ``OFSMC_THREADS`` environment variable,
+    else every core this process may run on (ofsmc's own worker processes set it to 1: their
+    pool is the parallelism). The results do not depend on it, bit for bit."""
     for k, run in enumerate(runs):
         if not isinstance(run, tuple | list) or len(run) not in (4, 5):
             raise ConfigError(f"simulate_many: run {k} is {type(run).__name__}"
                               + (f" of {len(run)}" if isinstance(run, tuple | list) else "")
                               + "; expected a tuple (plant_robot, controller, config, meta"
                               "[, plant])")
+    threads = default_threads() if threads is None else threads
+    if isinstance(threads, bool) or not isinstance(threads, int | np.integer) or threads < 1:
+        raise ConfigError(f"threads={threads!r} must be a whole number ≥ 1")
     preps = [_prepare(run[0], run[1], run[2] or SimConfig(), run[3],
                       run[4] if len(run) > 4 else None) for run in runs]
     outcomes: list = [None] * len(preps)
     fused = [i for i, p in enumerate(preps) if p.path == "compiled"]
     with _quiet_overflow():
         if fused:
-            outcomes_f = _run_compiled_many([preps[i] for i in fused], progress)
+            outcomes_f = _run_compiled_many([preps[i] for i in fused], progress, int(threads))
             for i, o in zip(fused, outcomes_f, strict=True):
                 outcomes[i] = o
         for i, p in enumerate(preps):
@@ -265,7 +320,32 @@ def simulate_many(runs: list[tuple], *, progress: Callable[[int, int], None] | N
                                              p.logs, p.extra, None)
             except KeyboardInterrupt as err:
                 outcomes[i] = _interrupted(err, p.cfg.dt)
+    if threads > 1 and len(preps) > 1:  # the finish's kernels release the GIL too
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(min(int(threads), len(preps))) as pool:
+            return list(pool.map(lambda po: _finish(po[0], *po[1]),
+                                 zip(preps, outcomes, strict=True)))
     return [_finish(p, *o) for p, o in zip(preps, outcomes, strict=True)]
+
+
+def default_threads() -> int:
+    """``OFSMC_THREADS`` if set, else the cores this process may run on."""
+    import os
+
+    text = os.environ.get("OFSMC_THREADS", "").strip()
+    if text:
+        try:
+            value = int(text)
+        except ValueError:
+            raise ConfigError(f"OFSMC_THREADS={text!r} must be a whole number ≥ 1") from None
+        if value < 1:
+            raise ConfigError(f"OFSMC_THREADS={text!r} must be a whole number ≥ 1")
+        return value
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not Linux
+        return max(1, os.cpu_count() or 1)
 
 
 @dataclass
@@ -313,9 +393,9 @@ def _prepare(plant_robot, controller: Controller, cfg: SimConfig, meta: dict | N
     if plant_cfg.engine == "mujoco":
         from ofsmc.sim.mujoco_plant import MujocoPlant
 
-        plant = MujocoPlant(plant_robot, plant_cfg, cfg.dt, cfg.substeps)
+        plant = MujocoPlant(plant_robot, plant_cfg, cfg.dt, cfg.substeps, cfg.integrator)
     else:
-        plant = Plant(plant_robot)
+        plant = Plant(plant_robot, integrator=cfg.integrator)
     qd0, _, _ = controller.reference(0.0)
     q = qd0.copy() if cfg.q0 is None else as_vector("q0", cfg.q0, nv).copy()
     v = np.zeros(nv) if cfg.v0 is None else as_vector("v0", cfg.v0, nv).copy()
@@ -392,6 +472,7 @@ def _finish(prep: _Prepared, status: str, message: str, k_done: int, wall: float
             "dt": dt,
             "duration": cfg.duration,
             "substeps": cfg.substeps,
+            "integrator": cfg.integrator,
             "seed": cfg.seed,
             "noise": cfg.noise.as_dict(),
             "tau_max": tau_max,
@@ -411,6 +492,9 @@ def _finish(prep: _Prepared, status: str, message: str, k_done: int, wall: float
 
 
 PATHS = ("auto", "pinocchio", "compiled")
+#: how result files name the integrators (``meta["plant"]["integrator"]``)
+INTEGRATOR_NAMES = {"rk4": "RK4", "rk2": "RK2 (explicit midpoint)",
+                    "euler": "semi-implicit Euler"}
 
 
 def choose_path(path: str, plant_robot, controller, engine: str = "pinocchio") -> str:
@@ -517,7 +601,7 @@ def _run_compiled(plant, controller, cfg, sensor, q, v, logs, extra, progress):
     return _compiled_outcome(plan, controller, cfg, code, k_done, wall)
 
 
-def _run_compiled_many(preps: list, progress) -> list[tuple]:
+def _run_compiled_many(preps: list, progress, threads: int = 1) -> list[tuple]:
     """The fused loops of several prepared runs in one compiled call per chunk; their
     outcomes (:func:`_run_stepwise`'s tuples). The batch's wall time is shared among the runs
     by their samples, and kept whole in each run's metadata (``batch``)."""
@@ -528,7 +612,7 @@ def _run_compiled_many(preps: list, progress) -> list[tuple]:
     ns = [p.cfg.samples for p in preps]
     try:
         codes, k_done, wall = timed_chunks_many([s[0] for s in setups], [s[1] for s in setups],
-                                                ns, progress)
+                                                ns, progress, threads)
     except KeyboardInterrupt as err:
         k_done = getattr(err, "k_done", [0] * len(preps))
         wall = getattr(err, "wall", 0.0) / max(len(preps), 1)
@@ -537,7 +621,8 @@ def _run_compiled_many(preps: list, progress) -> list[tuple]:
     total = max(sum(ns), 1)
     out = []
     for p, (plan, _), code, k in zip(preps, setups, codes, k_done, strict=True):
-        p.meta = dict(p.meta or {}, batch={"runs": len(preps), "wall_time": wall})
+        p.meta = dict(p.meta or {}, batch={"runs": len(preps), "wall_time": wall,
+                                           "threads": min(threads, len(preps))})
         out.append(_compiled_outcome(plan, p.controller, p.cfg, code, k,
                                      wall * p.cfg.samples / total))
     return out

@@ -27,7 +27,11 @@ from ofsmc._validation import FloatArray
 from ofsmc.errors import ConfigError, PlantMismatchError
 from ofsmc.robot.params import COULOMB_VELOCITY
 
-__all__ = ["ENGINES", "MujocoPlant", "PlantConfig", "PlantMismatchError", "mujoco_version"]
+__all__ = ["ENGINES", "MUJOCO_INTEGRATORS", "MujocoPlant", "PlantConfig", "PlantMismatchError",
+           "mujoco_version"]
+
+#: the integrators of :class:`~ofsmc.sim.SimConfig` MuJoCo has (its names)
+MUJOCO_INTEGRATORS = {"rk4": "mjINT_RK4", "euler": "mjINT_EULER"}
 
 ENGINES = ("pinocchio", "mujoco")
 #: principal moments below this [kg·m²] are raised to it in MuJoCo, which refuses massless
@@ -178,16 +182,24 @@ class MujocoPlant:
         robot: the plant robot (its inertias are the truth MuJoCo gets).
         config: :class:`PlantConfig` with ``engine="mujoco"``.
         dt: control period [s]; substeps: MuJoCo steps per sample (timestep ``dt/substeps``).
+        integrator: ``"rk4"`` (default) or ``"euler"`` (MuJoCo's semi-implicit Euler, with
+            its damping implicit); :data:`MUJOCO_INTEGRATORS`.
 
     Raises:
-        ConfigError: MuJoCo is not installed.
+        ConfigError: MuJoCo is not installed, or it has no such integrator (``"rk2"``).
         PlantMismatchError: MuJoCo's M or bias differs from Pinocchio's at the check.
     """
 
     engine = "mujoco"
 
-    def __init__(self, robot, config: PlantConfig, dt: float, substeps: int = 1) -> None:
+    def __init__(self, robot, config: PlantConfig, dt: float, substeps: int = 1,
+                 integrator: str = "rk4") -> None:
+        if integrator not in MUJOCO_INTEGRATORS:
+            raise ConfigError(f"integrator={integrator!r}: the MuJoCo plant integrates with "
+                              f"{' or '.join(MUJOCO_INTEGRATORS)} (MuJoCo has no "
+                              f"{integrator}); use the Pinocchio plant for it")
         mujoco = _import_mujoco()
+        self.integrator = integrator
         self._mj = mujoco
         self.robot = robot
         self.nv = robot.nv
@@ -200,7 +212,8 @@ class MujocoPlant:
         self._weld_locked(spec)
         self.inertia_floored = self._set_inertias(spec)
         spec.option.gravity = np.asarray(robot.model.gravity.linear, dtype=float)
-        spec.option.integrator = mujoco.mjtIntegrator.mjINT_RK4
+        spec.option.integrator = getattr(mujoco.mjtIntegrator,
+                                         MUJOCO_INTEGRATORS[integrator])
         spec.option.timestep = self.dt / self.substeps
         spec.option.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
         arm0 = np.asarray(robot.model.armature, dtype=float)  # part of the truth
@@ -419,7 +432,8 @@ class MujocoPlant:
 
     def describe(self) -> dict[str, Any]:
         """What the result files record of this plant."""
-        return {"engine": "mujoco", "version": mujoco_version(), "integrator": "RK4",
+        return {"engine": "mujoco", "version": mujoco_version(),
+                "integrator": {"rk4": "RK4", "euler": "semi-implicit Euler"}[self.integrator],
                 "timestep": self.model.opt.timestep,
                 "effects": {k: [float(x) for x in v] for k, v in self.effects.items()},
                 "config": self.config.as_dict(),
