@@ -29,7 +29,7 @@ __all__ = [
 ]
 
 #: the codes of :meth:`Reference.compiled` (defined here only)
-NOT_COMPILED, SINUSOID, FILTERED_SQUARE = 0, 1, 2
+NOT_COMPILED, SINUSOID, FILTERED_SQUARE, SUM_OF_SINES, FOURIER = 0, 1, 2, 3, 4
 
 
 class Reference(ABC):
@@ -44,8 +44,9 @@ class Reference(ABC):
     def compiled(self) -> tuple[int, FloatArray]:
         """``(code, parameters)`` of this reference's compiled form in the compiled control
         sample (:mod:`ofsmc.control.sample`, evaluated by :func:`reference_at`):
-        :data:`SINUSOID`, :data:`FILTERED_SQUARE`; :data:`NOT_COMPILED` means none, and the
-        step calls the reference from Python."""
+        :data:`SINUSOID`, :data:`FILTERED_SQUARE`, :data:`SUM_OF_SINES`, :data:`FOURIER`;
+        :data:`NOT_COMPILED` means none, and the step calls the reference from Python
+        (~40 µs a sample for a NumPy one, against ~0.2 µs compiled)."""
         return NOT_COMPILED, np.zeros(0)
 
     def sample(self, times: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -221,6 +222,22 @@ class Sinusoid(Reference):
         return Q, QD, QDD
 
 
+def _sample_compiled(reference, times: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """``reference.sample(times)`` by its compiled form, row by row: the fused loop's table
+    and the real-time step's sample are the same numbers, bit for bit."""
+    code, ref = reference.compiled()
+    times = np.ascontiguousarray(times, dtype=float).ravel()
+    Q, QD, QDD = (np.empty((times.size, reference.nv)) for _ in range(3))
+    _sample_rows(code, ref, times, Q, QD, QDD)
+    return Q, QD, QDD
+
+
+@njit(cache=True)
+def _sample_rows(code, ref, times, Q, QD, QDD):
+    for k in range(times.size):
+        reference_at(code, ref, times[k], Q[k], QD[k], QDD[k])
+
+
 @njit(cache=True)
 def reference_at(code, ref, t, q, qd, qdd):
     """The compiled reference ``(code, ref)`` of :meth:`Reference.compiled` at ``t`` into
@@ -231,6 +248,52 @@ def reference_at(code, ref, t, q, qd, qdd):
                   ref[4 * n:5 * n], ref[5 * n:6 * n], q, qd, qdd)
     elif code == FILTERED_SQUARE:
         _filtered_square(t, ref[0], ref[1], ref[2:2 + n], ref[2 + n:2 + 2 * n], q, qd, qdd)
+    elif code == SUM_OF_SINES:
+        k = (ref.size - n) // (3 * n)
+        _sum_of_sines(t, ref[:n], ref[n:n + n * k], ref[n + n * k:n + 2 * n * k],
+                      ref[n + 2 * n * k:], k, q, qd, qdd)
+    elif code == FOURIER:
+        k = (ref.size - n - 1) // (3 * n)
+        _fourier(t, ref[0], ref[1:n + 1], ref[n + 1:n + 1 + n * k],
+                 ref[n + 1 + n * k:n + 1 + 2 * n * k], ref[n + 1 + 2 * n * k:], k, q, qd, qdd)
+
+
+@njit(cache=True)
+def _sum_of_sines(t, offset, w, phase, a, k, q, qd, qdd):
+    """:class:`SumOfSines` at t (w, phase, a: (n, K) row-major); the sums in index order."""
+    for i in range(q.size):
+        sq = 0.0
+        sv = 0.0
+        sa = 0.0
+        for j in range(k):
+            e = i * k + j
+            arg = w[e] * t + phase[e]
+            sn, cs = math.sin(arg), math.cos(arg)
+            sq += a[e] * sn
+            sv += a[e] * w[e] * cs
+            sa += a[e] * w[e] * w[e] * sn
+        q[i] = offset[i] + sq
+        qd[i] = sv
+        qdd[i] = -sa
+
+
+@njit(cache=True)
+def _fourier(t, w0, center, a, b, w, k, q, qd, qdd):
+    """:class:`FourierSeries` at t (a, b, w: (n, L) row-major); the sums in index order."""
+    for i in range(q.size):
+        sq = 0.0
+        sv = 0.0
+        sa = 0.0
+        for j in range(k):
+            e = i * k + j
+            wl = w[e]
+            sn, cs = math.sin(wl * t), math.cos(wl * t)
+            sq += a[e] / wl * sn - b[e] / wl * cs
+            sv += a[e] * cs + b[e] * sn
+            sa += -a[e] * wl * sn + b[e] * wl * cs
+        q[i] = center[i] + sq
+        qd[i] = sv
+        qdd[i] = sa
 
 
 @njit(cache=True)
@@ -292,13 +355,13 @@ class SumOfSines(Reference):
             1 + 0.13 * np.arange(nv)[:, None])
         return w.mean(axis=1)
 
+    def compiled(self) -> tuple[int, FloatArray]:
+        a = np.broadcast_to(self._a, self._w.shape)  # (n, 1): the amplitude per joint
+        return SUM_OF_SINES, np.concatenate([self.offset, self._w.ravel(),
+                                             self._phase.ravel(), a.ravel()])
+
     def sample(self, times: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
-        t = np.asarray(times, dtype=float)[:, None, None]
-        arg = self._w[None] * t + self._phase[None]
-        s, c = np.sin(arg), np.cos(arg)
-        a, w = self._a[None], self._w[None]
-        return (self.offset + np.sum(a * s, axis=2), np.sum(a * w * c, axis=2),
-                -np.sum(a * w * w * s, axis=2))
+        return _sample_compiled(self, times)
 
 
 @dataclass(frozen=True)
@@ -394,10 +457,10 @@ class FourierSeries(Reference):
         Q, QD, QDD = self.sample(np.array([float(t)]))
         return Q[0], QD[0], QDD[0]
 
+    def compiled(self) -> tuple[int, FloatArray]:
+        w = np.broadcast_to(self._w, self.a.shape)
+        return FOURIER, np.concatenate([[self._w[0, 0]], self.center, self.a.ravel(),
+                                        self.b.ravel(), w.ravel()])
+
     def sample(self, times: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
-        t = np.asarray(times, dtype=float)[:, None, None]
-        w = self._w[None]
-        s, c = np.sin(w * t), np.cos(w * t)
-        a, b = self.a[None], self.b[None]
-        q = self.center + np.sum(a / w * s - b / w * c, axis=2)
-        return q, np.sum(a * c + b * s, axis=2), np.sum(-a * w * s + b * w * c, axis=2)
+        return _sample_compiled(self, times)

@@ -94,3 +94,61 @@ def test_bad_reference_config() -> None:
         FilteredSquareWave(2, omega_n=0.0)
     with pytest.raises(ConfigError, match="strictly increasing"):
         SampledTrajectory([0.0, 0.0, 1.0], [0.0, 1.0, 2.0])
+
+
+def test_the_compiled_exciting_references_are_their_formulas() -> None:
+    """SumOfSines and FourierSeries have compiled forms (the real-time step evaluates them in
+    compiled code, not ~40 µs of NumPy a sample): sample() equals each class's formula in
+    NumPy, their derivatives are consistent, and the compiled sample of a controller on them
+    gives the reference at t."""
+    from ofsmc.reference import NOT_COMPILED, FourierSeries, SumOfSines
+
+    rng = np.random.default_rng(5)
+    sines = SumOfSines(4, amplitude=(0.1, 0.2, 0.3, 0.4), offset=0.2, frequency=0.15)
+    fourier = FourierSeries(center=rng.standard_normal(3), a=rng.standard_normal((3, 5)),
+                            b=rng.standard_normal((3, 5)), frequency=0.1)
+    t = np.linspace(0.0, 20.0, 801)
+    tt = t[:, None, None]
+    arg = sines._w[None] * tt + sines._phase[None]
+    a, w = sines._a[None], sines._w[None]
+    formula = (sines.offset + np.sum(a * np.sin(arg), axis=2),
+               np.sum(a * w * np.cos(arg), axis=2), -np.sum(a * w * w * np.sin(arg), axis=2))
+    for got, want in zip(sines.sample(t), formula, strict=True):
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-14)
+    W = fourier._w[None]
+    s, c = np.sin(W * tt), np.cos(W * tt)
+    fa, fb = fourier.a[None], fourier.b[None]
+    formula = (fourier.center + np.sum(fa / W * s - fb / W * c, axis=2),
+               np.sum(fa * c + fb * s, axis=2), np.sum(-fa * W * s + fb * W * c, axis=2))
+    for got, want in zip(fourier.sample(t), formula, strict=True):
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+    for ref in (sines, fourier):
+        assert ref.compiled()[0] != NOT_COMPILED
+        for tk in (0.3, 4.1, 11.7):
+            _, v, acc = ref(tk)
+            dq, dv = numeric_derivative(ref, tk)
+            np.testing.assert_allclose(dq, v, atol=1e-8)
+            np.testing.assert_allclose(dv, acc, atol=1e-7)
+
+
+def test_a_controller_on_an_exciting_reference_reads_it_compiled() -> None:
+    from ofsmc.control import make_controller
+    from ofsmc.control.factory import ControllerSpec
+    from ofsmc.reference import SumOfSines
+
+    robot = get_robot("panda")
+    ref = SumOfSines(robot.nv, amplitude=0.2, frequency=0.2)
+    ctl = make_controller(ControllerSpec("aofbsmc"), robot, ref, 1e-3)
+    calls = []
+    original = SumOfSines.__call__
+    SumOfSines.__call__ = lambda self, t: calls.append(t) or original(self, t)
+    try:
+        q = ref(0.0)[0]
+        ctl.reset(q, None, 0.0)
+        calls.clear()  # the start reads it once; the samples must not
+        for k in range(1, 5):
+            ctl.update(k * 1e-3, 1e-3, q)
+            np.testing.assert_array_equal(ctl.signals["q_d"], original(ref, k * 1e-3)[0])
+    finally:
+        SumOfSines.__call__ = original
+    assert calls == []  # never called from Python in a sample
