@@ -180,7 +180,7 @@ def figure(out: dict, path: Path) -> None:
                 ax.annotate(f"{p['substeps']}", (xi, yi), textcoords="offset points",
                             xytext=(4, 3), fontsize=7, color=line.get_color())
     ax.set_xlabel("wall time per simulated second [ms] (lower is faster)")
-    ax.set_ylabel("max |q − q_fine| over 5 s [rad]")
+    ax.set_ylabel(f"max |q − q_fine| over {out['duration']:g} s [rad]")
     ax.set_title(f"{out['robot']}, 1 kHz control; labels: integrator steps per period\n"
                  f"{out['cpu']}", fontsize=9)
     ax.grid(True, which="both", alpha=0.3)

@@ -839,10 +839,15 @@ def _print_metrics(scn, result, m: dict) -> None:
             "step": "the controller's compiled step each sample"}.get(meta.get("path"), "?")
     plant = meta.get("plant") or {}
     engine = plant.get("engine", "pinocchio")
+    integrator = plant.get("integrator", "RK4")
+    substeps = meta.get("substeps", 1)
+    integrator += f", {substeps} steps per sample" if substeps and substeps != 1 else ""
     if engine == "mujoco":
         fx = {k: v for k, v in (plant.get("effects") or {}).items() if any(v)}
-        engine = f"MuJoCo {plant.get('version')} RK4" + (
+        engine = f"MuJoCo {plant.get('version')} {integrator}" + (
             " with " + ", ".join(f"{k} {max(v):g}" for k, v in fx.items()) if fx else "")
+    else:
+        engine = f"{engine} {integrator}"
     rtf = meta.get("real_time_factor")
     rtf_text = f"{rtf:.1f}×" if isinstance(rtf, int | float) and math.isfinite(rtf) else \
         "not timed (too few samples ran)"

@@ -180,6 +180,38 @@ def test_a_batch_side_by_side_gives_each_run_alone(monkeypatch) -> None:
             np.testing.assert_array_equal(a.signals[key], b.signals[key], err_msg=key)
 
 
+def test_an_interrupt_after_a_run_ended_keeps_its_outcome() -> None:
+    """A Ctrl-C (here from the progress callback) that comes once a fused run has finished
+    leaves it ``ok`` — alone and in a batch — while the runs not started are ``interrupted``
+    (and their empty logs' metrics raise no warning)."""
+    import warnings
+
+    from ofsmc.sim import simulate_many
+
+    fired: list[int] = []
+
+    def stop(k, n):  # one Ctrl-C, at the first report after a sample ran
+        if k > 0 and not fired:
+            fired.append(k)
+            raise KeyboardInterrupt
+
+    def panda():
+        scn = default_scenario("panda", "aofbsmc")
+        return build(dataclasses.replace(scn, sim=dataclasses.replace(scn.sim, duration=1.0)))
+
+    alone = simulate(*panda(), progress=stop)  # 1000 samples: one chunk, then the interrupt
+    assert (alone.status, alone.t_end) == ("ok", 1.0)
+    smo = default_scenario("two_link_planar", "smo-asmc")
+    smo = dataclasses.replace(smo, sim=dataclasses.replace(smo.sim, duration=0.5))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        fired.clear()
+        res = simulate_many([(*panda(), None), (*build(smo), None)], progress=stop)
+        assert [r.status for r in res] == ["ok", "interrupted"]
+        assert res[1].message == "interrupted by the user before it started"
+        res[1].metrics()
+
+
 def test_a_batch_on_threads_is_the_batch_on_one_bit_for_bit(monkeypatch) -> None:
     """simulate_many(threads=…): the loops (and their finish) on several threads give every
     signal and metric of one thread bit for bit; the default follows OFSMC_THREADS; a count

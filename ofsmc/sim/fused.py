@@ -245,7 +245,8 @@ def timed_chunks_many(plans: list[FusedPlan], logs: list[dict], ns: list[int], p
                 progress(int(np.minimum(k_done, n_arr).sum()), total)
     except KeyboardInterrupt as err:
         err.k_done = k_done.tolist() if m > 1 else int(k_done[0])  # type: ignore[attr-defined]
-        err.wall = time.perf_counter() - wall0  # type: ignore[attr-defined]
+        err.codes = codes.tolist()  # type: ignore[attr-defined]  # a loop that ended is not
+        err.wall = time.perf_counter() - wall0  # type: ignore[attr-defined]  # interrupted
         raise
     finally:
         if pool is not None:

@@ -109,7 +109,8 @@ class SimConfig:
 
 
 class Plant:
-    """The robot with its true parameters, integrated by RK4 under a held torque.
+    """The robot with its true parameters, integrated under a held torque by RK4 (default), the
+    explicit midpoint rule or semi-implicit Euler (``integrator``).
 
     Joint friction ``F_v q̇ + F_c tanh(q̇/0.01)`` (``model.damping``/``model.friction``, which
     ``pin.aba`` ignores) is applied when the robot was loaded with ``friction=True`` (its θ then
@@ -260,7 +261,8 @@ def simulate(plant_robot, controller: Controller, config: SimConfig | None = Non
         controller: any :class:`~ofsmc.control.Controller` on a model of the same arm.
         config: :class:`SimConfig`.
         meta: extra metadata stored in the result.
-        progress: called as ``progress(k, n)`` about every 1 % of the run.
+        progress: called as ``progress(k, n)`` after each chunk of the fused loop (1 % of the
+            run or 1000 samples, whichever is more) or every 1 % of the Pinocchio path's.
         plant: the engine that integrates ``plant_robot``: ``"pinocchio"`` (default),
             ``"mujoco"`` or a :class:`~ofsmc.sim.PlantConfig` (MuJoCo with damping,
             armature, friction loss); recorded in the result's ``meta["plant"]``.
@@ -303,15 +305,17 @@ def simulate_many(runs: list[tuple], *, progress: Callable[[int, int], None] | N
                       run[4] if len(run) > 4 else None) for run in runs]
     outcomes: list = [None] * len(preps)
     fused = [i for i, p in enumerate(preps) if p.path == "compiled"]
+    stopped = False  # an interrupt came (even if every fused run had ended by then)
     with _quiet_overflow():
         if fused:
-            outcomes_f = _run_compiled_many([preps[i] for i in fused], progress, int(threads))
+            outcomes_f, stopped = _run_compiled_many([preps[i] for i in fused], progress,
+                                                     int(threads))
             for i, o in zip(fused, outcomes_f, strict=True):
                 outcomes[i] = o
         for i, p in enumerate(preps):
             if outcomes[i] is not None:
                 continue
-            if any(o is not None and o[0] == "interrupted" for o in outcomes):
+            if stopped or any(o is not None and o[0] == "interrupted" for o in outcomes):
                 outcomes[i] = ("interrupted", "interrupted by the user before it started", 0,
                                0.0)
                 continue
@@ -597,13 +601,22 @@ def _run_compiled(plant, controller, cfg, sensor, q, v, logs, extra, progress):
     try:
         code, k_done, wall = timed_chunks(plan, all_logs, cfg.samples, progress)
     except KeyboardInterrupt as err:
-        raise _Interrupted(getattr(err, "k_done", 0), getattr(err, "wall", 0.0)) from None
+        k_done, code = getattr(err, "k_done", 0), (getattr(err, "codes", None) or [0])[0]
+        if not _ended(code, k_done, cfg):
+            raise _Interrupted(k_done, getattr(err, "wall", 0.0)) from None
+        wall = getattr(err, "wall", 0.0)  # it had ended when the interrupt came: its outcome
     return _compiled_outcome(plan, controller, cfg, code, k_done, wall)
 
 
-def _run_compiled_many(preps: list, progress, threads: int = 1) -> list[tuple]:
-    """The fused loops of several prepared runs in one compiled call per chunk; their
-    outcomes (:func:`_run_stepwise`'s tuples). The batch's wall time is shared among the runs
+def _ended(code: int, k_done: int, cfg: SimConfig) -> bool:
+    """Whether a fused loop had ended (finished or diverged) by itself."""
+    return code != 0 or k_done >= cfg.samples
+
+
+def _run_compiled_many(preps: list, progress, threads: int = 1) -> tuple[list[tuple], bool]:
+    """The fused loops of several prepared runs side by side: their outcomes
+    (:func:`_run_stepwise`'s tuples) and whether an interrupt stopped the batch (a run that
+    had ended by then keeps its own outcome). The batch's wall time is shared among the runs
     by their samples, and kept whole in each run's metadata (``batch``)."""
     from ofsmc.sim.fused import timed_chunks_many
 
@@ -613,11 +626,14 @@ def _run_compiled_many(preps: list, progress, threads: int = 1) -> list[tuple]:
     try:
         codes, k_done, wall = timed_chunks_many([s[0] for s in setups], [s[1] for s in setups],
                                                 ns, progress, threads)
-    except KeyboardInterrupt as err:
-        k_done = getattr(err, "k_done", [0] * len(preps))
+    except KeyboardInterrupt as err:  # the runs that had ended keep their own outcome
+        k_all = getattr(err, "k_done", [0] * len(preps))
+        k_all = k_all if isinstance(k_all, list) else [k_all]
+        c_all = getattr(err, "codes", None) or [0] * len(preps)
         wall = getattr(err, "wall", 0.0) / max(len(preps), 1)
-        return [_interrupted(_Interrupted(k, wall), p.cfg.dt) for k, p in zip(k_done, preps,
-                                                                                 strict=True)]
+        return [_compiled_outcome(s[0], p.controller, p.cfg, c, k, wall)
+                if _ended(c, k, p.cfg) else _interrupted(_Interrupted(k, wall), p.cfg.dt)
+                for s, p, c, k in zip(setups, preps, c_all, k_all, strict=True)], True
     total = max(sum(ns), 1)
     out = []
     for p, (plan, _), code, k in zip(preps, setups, codes, k_done, strict=True):
@@ -625,7 +641,7 @@ def _run_compiled_many(preps: list, progress, threads: int = 1) -> list[tuple]:
                                            "threads": min(threads, len(preps))})
         out.append(_compiled_outcome(plan, p.controller, p.cfg, code, k,
                                      wall * p.cfg.samples / total))
-    return out
+    return out, False
 
 
 def _compiled_setup(plant, controller, cfg, sensor, q, v, logs, extra):

@@ -59,7 +59,8 @@ def compute_metrics(result, transient: float | None = None) -> dict[str, Any]:
         out["rms_velocity_error"] = _rms(s["v_hat"] - s["v"])
     if "tau_max" in result.meta and result.meta["tau_max"] is not None:
         tmax = as_floats(result.meta["tau_max"])
-        out["saturated_fraction"] = np.mean(np.abs(s["tau_cmd"]) > tmax, axis=0).tolist()
+        out["saturated_fraction"] = (np.mean(np.abs(s["tau_cmd"]) > tmax, axis=0).tolist()
+                                     if n else [float("nan")] * tau.shape[1])
     else:
         out["saturated_fraction"] = [0.0] * tau.shape[1]
     if "pseudo_inertia_min_eig" in s and s["pseudo_inertia_min_eig"].size:

@@ -11,8 +11,9 @@ At build, with every extra effect off, MuJoCo's mass matrix and bias ``C(q, q̇)
 compared with Pinocchio's at seeded states (relative 1e-9), and a difference names the first
 joint whose row differs. Then the effects of :class:`PlantConfig` are switched on.
 
-Integration: MuJoCo's RK4 with ``dt / substeps`` per step, the torque in ``qfrc_applied`` held
-over the sample (zero-order hold, as for the Pinocchio plant).
+Integration: MuJoCo's RK4 (default) or its semi-implicit Euler (``SimConfig.integrator``) with
+``dt / substeps`` per step, the torque in ``qfrc_applied`` held over the sample (zero-order
+hold, as for the Pinocchio plant).
 """
 
 from __future__ import annotations
