@@ -62,6 +62,9 @@ def _triangle_urdf(tmp: Path) -> str:
 
 
 #: leaf → (context: controller and settings applied first, the --set text)
+#: disturbances inside the 0.1 s runs (the window's start set first: each setting is checked)
+_EARLY = {"sim__disturbance__start": "0.02"}
+_KICK = {"sim__disturbance__impulses": "1", "sim__disturbance__impulse": "0.01"}
 CASES: dict[str, tuple[dict, str]] = {
     "name": ({}, "mine"),
     "description": ({}, "a test"),
@@ -139,6 +142,19 @@ CASES: dict[str, tuple[dict, str]] = {
     "sim.max_log_bytes": ({}, "10"),
     "sim.path": ({}, "pinocchio"),
     "sim.integrator": ({}, "euler"),
+    "sim.actuator.time_constant": ({}, "0.01"),
+    "sim.actuator.rate_limit": ({}, "50"),
+    "sim.disturbance.impulses": ({**_EARLY, "sim__disturbance__impulse": "0.01"}, "2"),
+    "sim.disturbance.impulse": ({**_EARLY, "sim__disturbance__impulses": "1"}, "0.01"),
+    "sim.disturbance.steps": ({**_EARLY, "sim__disturbance__step": "1"}, "1"),
+    "sim.disturbance.step": ({**_EARLY, "sim__disturbance__steps": "1"}, "1"),
+    "sim.disturbance.step_duration": ({**_EARLY, "sim__disturbance__steps": "1",
+                                       "sim__disturbance__step": "1"}, "0.01"),
+    "sim.disturbance.payload": ({"sim__disturbance__payload_time": "0.05"}, "1"),
+    "sim.disturbance.payload_time": ({"sim__disturbance__payload": "1",
+                                      "sim__disturbance__payload_time": "0.05"}, "0.02"),
+    "sim.disturbance.start": ({**_EARLY, **_KICK}, "0.05"),
+    "sim.disturbance.end": ({**_EARLY, **_KICK}, "0.04"),
     "theta_true": ({}, "2,2,2"),
     "theta_hat_factor": ({}, "0.5"),
     "theta_hat_guess": ({"params": "full"}, "box"),

@@ -36,6 +36,7 @@ from ofsmc.dynamics import tree as T
 from ofsmc.observers.base import ReferenceSample
 from ofsmc.observers.kernels import MEASURED
 from ofsmc.robot.params import COULOMB_VELOCITY
+from ofsmc.sim.actuation import actuator_update
 from ofsmc.sim.kernels import INTEGRATORS, combine, euler_update, midpoint_update, stage
 
 __all__ = ["FusedPlan", "Logs", "fused_args", "fused_support", "plan_fused", "run_fused",
@@ -49,7 +50,8 @@ def fused_support(controller) -> str:
 
 
 class Plant(NamedTuple):
-    """The plant's compiled tree, parameters, armature and joint friction."""
+    """The plant's compiled tree, parameters, armature and joint friction; the parameters
+    from sample ``k_payload`` on (a payload that arrives during the run)."""
 
     tree: Tree
     pi: np.ndarray
@@ -57,17 +59,26 @@ class Plant(NamedTuple):
     damping: np.ndarray
     coulomb: np.ndarray
     friction: bool
+    pi_after: np.ndarray
+    k_payload: int
 
 
 class Sensing(NamedTuple):
     """The sensor's draws (the Pinocchio path's :class:`~ofsmc.sim.Sensor`, the same seeded
-    noise), its resolution and delay [samples], and whether the controller reads q̇."""
+    noise), its resolution and delay [samples], whether the controller reads q̇; the
+    actuators and the external torques (the Pinocchio path's
+    :class:`~ofsmc.sim.actuation.Actuation`)."""
 
     w_q: np.ndarray
     w_tau: np.ndarray
     resolution: float
     delay: int
     reads_velocity: bool
+    actuator: bool  # the actuators' lag and rate limit (:mod:`ofsmc.sim.actuation`)
+    alpha: np.ndarray
+    rate_dt: np.ndarray
+    act_state: np.ndarray
+    w_ext: np.ndarray  # the external torque of every sample (0 rows: none)
 
 
 class Run(NamedTuple):
@@ -108,6 +119,7 @@ class Logs(NamedTuple):
     theta_hat: np.ndarray
     q_hat: np.ndarray
     v_hat: np.ndarray
+    tau_ext: np.ndarray
 
 
 @dataclass
@@ -125,15 +137,22 @@ class FusedPlan:
     p: int
 
 
-def plan_fused(plant, controller, cfg, sensor, q0, v0) -> FusedPlan:
+def plan_fused(plant, controller, cfg, sensor, q0, v0, actuation=None) -> FusedPlan:
     """Compile the trees and gather the controller's and plant's numbers.
 
     Raises:
         ofsmc.errors.NoCompiledForm: a part without a compiled form, a joint the compiled
             tree does not know, or a mismatch with Pinocchio at the check.
     """
+    from ofsmc.sim.actuation import Actuation
+
     tree = plant.robot.compiled_tree()
     nv = plant.robot.nv
+    if actuation is None:
+        actuation = Actuation(cfg.actuator, cfg.disturbance, nv, cfg.samples, cfg.dt, cfg.seed)
+    pi_after = tree.pi
+    if actuation.k_payload < cfg.samples:
+        pi_after = plant.robot.with_payload(cfg.disturbance.payload).compiled_tree().pi
     sample = CompiledSample(controller)
     ref0 = controller.reference(0.0)
     v_obs0 = ref0[1].copy() if cfg.v0 is None else v0.copy()
@@ -145,11 +164,13 @@ def plan_fused(plant, controller, cfg, sensor, q0, v0) -> FusedPlan:
     delay = int(cfg.noise.delay)
     return FusedPlan(
         plant=Plant(Tree(tree.parent, tree.kind, tree.axis, tree.rot, tree.pos, tree.gravity),
-                    tree.pi, tree.armature, plant.damping, plant.coulomb, bool(plant.friction)),
+                    tree.pi, tree.armature, plant.damping, plant.coulomb, bool(plant.friction),
+                    pi_after, int(actuation.k_payload)),
         sensing=Sensing(sensor.w_q if sensor.w_q is not None else np.zeros((0, nv)),
                         sensor.w_tau if sensor.w_tau is not None else np.zeros((0, nv)),
                         0.0 if res is None else float(res), delay,
-                        sample.vel == MEASURED),
+                        sample.vel == MEASURED, bool(actuation.active), actuation.alpha,
+                        actuation.rate_dt, actuation.state, actuation.w_ext),
         run=Run(QD, QDD, QDDD, cfg.dt, cfg.dt / cfg.substeps, int(cfg.substeps),
                 cfg.max_position ** 2, cfg.max_velocity ** 2,
                 list(INTEGRATORS).index(cfg.integrator)),
@@ -255,7 +276,7 @@ def timed_chunks_many(plans: list[FusedPlan], logs: list[dict], ns: list[int], p
 
 
 @njit(cache=False, inline="always")  # internal: compiled with its caller (see _numba_cache)
-def _accel(pl, q, v, tau, out, R, P, net, ws):
+def _accel(pl, pi, q, v, tau, out, R, P, net, ws):
     """The plant's acceleration under the held torque minus its joint friction."""
     tr = pl.tree
     T.joint_transforms(tr.parent, tr.kind, tr.axis, tr.rot, tr.pos, q, R, P)
@@ -265,11 +286,11 @@ def _accel(pl, q, v, tau, out, R, P, net, ws):
             net[i] = tau[i] - (pl.damping[i] * v[i]
                                + pl.coulomb[i] * math.tanh(v[i] / COULOMB_VELOCITY))
         held = net
-    T.aba_ws((tr.parent, tr.kind, tr.axis, R, P), pl.pi, tr.g, pl.armature, v, held, out, ws)
+    T.aba_ws((tr.parent, tr.kind, tr.axis, R, P), pi, tr.g, pl.armature, v, held, out, ws)
 
 
 @njit(cache=False, inline="always")  # internal: compiled with its caller (see _numba_cache)
-def _plant_step(pl, code, q, v, ta, h, Qs, Vs, As, R, P, net, ws):
+def _plant_step(pl, pi, code, q, v, ta, h, Qs, Vs, As, R, P, net, ws):
     """One step of the plant's integrator (``code``: 0 RK4, 1 the midpoint rule, 2
     semi-implicit Euler) of ``(q, v)`` in place with ``ta`` held: the Pinocchio path's stage
     arithmetic (:mod:`ofsmc.sim.kernels`), its accelerations from one call site (one inlined
@@ -280,7 +301,7 @@ def _plant_step(pl, code, q, v, ta, h, Qs, Vs, As, R, P, net, ws):
         Qs[0, i] = q[i]
         Vs[0, i] = v[i]
     for st in range(stages):
-        _accel(pl, Qs[st], Vs[st], ta, As[st], R, P, net, ws)
+        _accel(pl, pi, Qs[st], Vs[st], ta, As[st], R, P, net, ws)
         if st < stages - 1:
             c = h if st == 2 else 0.5 * h
             stage(q, v, Vs[st], As[st], c, Qs[st + 1], Vs[st + 1])
@@ -302,7 +323,7 @@ def _chunk(k0, k1, pl, se, run, st, ctl, lim, L):
     c, s, w, o = unpack(F, I, X, XI, W, out)
     q, v = st.q, st.v
     n = q.size
-    qm, ta = np.empty(n), np.empty(n)
+    qm, ta, tp = np.empty(n), np.empty(n), np.empty(n)
     Qs, Vs, As = np.empty((4, n)), np.empty((4, n)), np.empty((4, n))  # RK4's stages
     R, P, net = np.empty((n, 3, 3)), np.empty((n, 3)), np.empty(n)
     ws = T.aba_workspace(n)  # the plant's: the dynamics allocate nothing per sample
@@ -340,6 +361,13 @@ def _chunk(k0, k1, pl, se, run, st, ctl, lim, L):
             L.theta_hat[k, c_] = o.theta[c_]
         for i in range(n):
             ta[i] = o.tau[i] + (se.w_tau[k, i] if se.w_tau.shape[0] > 0 else 0.0)
+        if se.actuator:
+            actuator_update(se.act_state, ta, se.alpha, se.rate_dt, ta)
+        for i in range(n):
+            tp[i] = ta[i]
+            if se.w_ext.shape[0] > 0:
+                tp[i] += se.w_ext[k, i]
+                L.tau_ext[k, i] = se.w_ext[k, i]
             L.q[k, i] = q[i]
             L.v[k, i] = v[i]
             L.q_meas[k, i] = qm[i]
@@ -353,8 +381,9 @@ def _chunk(k0, k1, pl, se, run, st, ctl, lim, L):
                 L.v_hat[k, i] = o.v_hat[i]
         # -------------------------------------------------- plant: the integrator's substeps
         h = run.h
+        pi = pl.pi if k < pl.k_payload else pl.pi_after
         for _ in range(run.substeps):
-            _plant_step(pl, run.integrator, q, v, ta, h, Qs, Vs, As, R, P, net, ws)
+            _plant_step(pl, pi, run.integrator, q, v, tp, h, Qs, Vs, As, R, P, net, ws)
         qq = 0.0
         vv = 0.0
         for i in range(n):

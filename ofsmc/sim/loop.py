@@ -27,6 +27,7 @@ from ofsmc._validation import FloatArray, as_vector, require_positive
 from ofsmc.control.base import Controller
 from ofsmc.errors import ConfigError, MeasurementError, ShapeError
 from ofsmc.robot.params import COULOMB_VELOCITY
+from ofsmc.sim.actuation import Actuation, ActuatorConfig, DisturbanceConfig
 from ofsmc.sim.kernels import (
     INTEGRATORS,
     combine,
@@ -59,6 +60,9 @@ class SimConfig:
             midpoint rule: 2nd order, two) or ``"euler"`` (semi-implicit Euler, MuJoCo's
             default: 1st order, one; ~1e-3 rad at 1 ms). The measured work-precision curves:
             ``benchmarks/work_precision.py``. The MuJoCo plant has RK4 and Euler.
+        actuator: :class:`~ofsmc.sim.ActuatorConfig`, the motors' lag and rate limit.
+        disturbance: :class:`~ofsmc.sim.DisturbanceConfig`, external torques (impulses,
+            steps at seeded times) and a payload that arrives during the run.
         seed: seed of every random draw (noise).
         noise: :class:`NoiseConfig`.
         q0, v0: initial state [rad], [rad/s] (default: the reference at t = 0, at rest).
@@ -83,6 +87,8 @@ class SimConfig:
     max_log_bytes: float = 4e9
     path: str = "auto"
     integrator: str = "rk4"
+    actuator: ActuatorConfig = field(default_factory=ActuatorConfig)
+    disturbance: DisturbanceConfig = field(default_factory=DisturbanceConfig)
 
     def __post_init__(self) -> None:
         if self.path not in PATHS:
@@ -102,6 +108,13 @@ class SimConfig:
             raise ConfigError(f"duration={self.duration} must be ≥ dt={self.dt}")
         require_positive("max_position", self.max_position)
         require_positive("max_velocity", self.max_velocity)
+        d = self.disturbance
+        if (d.impulses or d.steps) and d.start >= self.duration:
+            raise ConfigError(f"disturbance.start={d.start:g} s is not inside the run's "
+                              f"{self.duration:g} s: its impulses and steps would never come")
+        if d.payload > 0 and d.payload_time >= self.duration:
+            raise ConfigError(f"disturbance.payload_time={d.payload_time:g} s is not inside the "
+                              f"run's {self.duration:g} s: the payload would never arrive")
 
     @property
     def samples(self) -> int:
@@ -206,6 +219,11 @@ class Plant:
 
     engine = "pinocchio"
 
+    def switch(self, robot) -> None:
+        """Integrate ``robot``'s dynamics from now on (a payload that arrived: the same
+        joints, other inertias)."""
+        self._model, self._data = robot.model, robot.data
+
     def advance(self, q: FloatArray, v: FloatArray, tau: FloatArray, dt: float,
                 substeps: int) -> tuple[FloatArray, FloatArray]:
         """The state after one sample of ``dt`` with ``tau`` held (``substeps`` steps of the
@@ -273,7 +291,7 @@ def simulate(plant_robot, controller: Controller, config: SimConfig | None = Non
     with _quiet_overflow():
         try:
             outcome = run(prep.plant, controller, cfg, prep.sensor, prep.q, prep.v, prep.logs,
-                          prep.extra, progress)
+                          prep.extra, progress, prep.actuation)
         except KeyboardInterrupt as err:
             outcome = _interrupted(err, cfg.dt)
     return _finish(prep, *outcome, progress=progress)
@@ -321,7 +339,7 @@ def simulate_many(runs: list[tuple], *, progress: Callable[[int, int], None] | N
                 continue
             try:
                 outcomes[i] = _run_stepwise(p.plant, p.controller, p.cfg, p.sensor, p.q, p.v,
-                                             p.logs, p.extra, None)
+                                             p.logs, p.extra, None, p.actuation)
             except KeyboardInterrupt as err:
                 outcomes[i] = _interrupted(err, p.cfg.dt)
     if threads > 1 and len(preps) > 1:  # the finish's kernels release the GIL too
@@ -368,6 +386,7 @@ class _Prepared:
     extra: dict
     path: str
     step_mode: str | None  # the controller's own, restored at the end
+    actuation: Actuation
 
 
 def _prepare(plant_robot, controller: Controller, cfg: SimConfig, meta: dict | None,
@@ -404,6 +423,10 @@ def _prepare(plant_robot, controller: Controller, cfg: SimConfig, meta: dict | N
     q = qd0.copy() if cfg.q0 is None else as_vector("q0", cfg.q0, nv).copy()
     v = np.zeros(nv) if cfg.v0 is None else as_vector("v0", cfg.v0, nv).copy()
     sensor = Sensor(cfg.noise, nv, n, cfg.seed)
+    actuation = Actuation(cfg.actuator, cfg.disturbance, nv, n, cfg.dt, cfg.seed)
+    if cfg.disturbance.payload > 0 and plant_cfg.engine == "mujoco":
+        raise ConfigError("disturbance.payload: the MuJoCo plant does not change its bodies "
+                          "during a run; use the Pinocchio plant for a payload that arrives")
     path = choose_path(cfg.path, plant_robot, controller, plant_cfg.engine)
     mode = getattr(controller, "step_mode", None)
     if path == "pinocchio" and mode is not None:
@@ -416,8 +439,10 @@ def _prepare(plant_robot, controller: Controller, cfg: SimConfig, meta: dict | N
         name: np.empty((n, nv))
         for name in ("q", "v", "q_meas", "tau_applied")
     }
+    if actuation.w_ext.shape[0]:  # the external torques the plant also got
+        logs["tau_ext"] = np.empty((n, nv))
     return _Prepared(plant_robot, controller, cfg, meta, plant, sensor, q, v, logs, {}, path,
-                     mode)
+                     mode, actuation)
 
 
 @contextmanager
@@ -486,6 +511,7 @@ def _finish(prep: _Prepared, status: str, message: str, k_done: int, wall: float
                                  if wall > 0 and k_done > 1 else None),
             "path": path,
             "plant": prep.plant.describe(),
+            "actuation": prep.actuation.describe(),
             "versions": _versions(),
         }
         info.update(meta or {})
@@ -535,7 +561,7 @@ def choose_path(path: str, plant_robot, controller, engine: str = "pinocchio") -
     return "pinocchio"
 
 
-def _run_stepwise(plant, controller, cfg, sensor, q, v, logs, extra, progress):
+def _run_stepwise(plant, controller, cfg, sensor, q, v, logs, extra, progress, actuation):
     """The loop on the controller's ``step`` and the plant's ``advance`` (Pinocchio's ``aba`` in
     RK4, or MuJoCo) every sample; fills
     ``logs`` and ``extra`` (the controller's signals). Returns ``(status, message, k_done,
@@ -552,6 +578,10 @@ def _run_stepwise(plant, controller, cfg, sensor, q, v, logs, extra, progress):
     L_q, L_v, L_qm, L_ta = logs["q"], logs["v"], logs["q_meas"], logs["tau_applied"]
     qmax2, vmax2 = qmax * qmax, vmax * vmax
     signals = controller.signals
+    act = actuation
+    L_ext = logs.get("tau_ext")
+    payload_robot = (plant.robot.with_payload(cfg.disturbance.payload)
+                     if act.k_payload < n else None)
     wall0 = time.perf_counter()
     k = 0
     try:
@@ -563,7 +593,13 @@ def _run_stepwise(plant, controller, cfg, sensor, q, v, logs, extra, progress):
             t = k * dt
             q_meas = measure(k, q)
             tau = step(t, q_meas, v if needs_v else None)
-            tau_applied = actuate(k, tau)
+            tau_applied = act.apply(k, actuate(k, tau))
+            tau_plant = tau_applied
+            if L_ext is not None:
+                L_ext[k] = act.w_ext[k]
+                tau_plant = tau_applied + act.w_ext[k]
+            if k == act.k_payload:
+                plant.switch(payload_robot)
             L_q[k] = q
             L_v[k] = v
             L_qm[k] = q_meas
@@ -574,7 +610,7 @@ def _run_stepwise(plant, controller, cfg, sensor, q, v, logs, extra, progress):
                 wall0 = time.perf_counter()
             for name, arr in extra.items():
                 arr[k] = signals[name]
-            q, v = advance(q, v, tau_applied, dt, substeps)
+            q, v = advance(q, v, tau_plant, dt, substeps)
             if not (q @ q <= qmax2 and v @ v <= vmax2):  # also catches NaN
                 status = "diverged"
                 k_done = k + 1
@@ -593,11 +629,12 @@ def _run_stepwise(plant, controller, cfg, sensor, q, v, logs, extra, progress):
     return status, message, k_done, time.perf_counter() - wall0
 
 
-def _run_compiled(plant, controller, cfg, sensor, q, v, logs, extra, progress):
+def _run_compiled(plant, controller, cfg, sensor, q, v, logs, extra, progress, actuation):
     """The fused loop, with :func:`_run_stepwise`'s contract."""
     from ofsmc.sim.fused import timed_chunks
 
-    plan, all_logs = _compiled_setup(plant, controller, cfg, sensor, q, v, logs, extra)
+    plan, all_logs = _compiled_setup(plant, controller, cfg, sensor, q, v, logs, extra,
+                                     actuation)
     try:
         code, k_done, wall = timed_chunks(plan, all_logs, cfg.samples, progress)
     except KeyboardInterrupt as err:
@@ -621,7 +658,7 @@ def _run_compiled_many(preps: list, progress, threads: int = 1) -> tuple[list[tu
     from ofsmc.sim.fused import timed_chunks_many
 
     setups = [_compiled_setup(p.plant, p.controller, p.cfg, p.sensor, p.q, p.v, p.logs,
-                              p.extra) for p in preps]
+                              p.extra, p.actuation) for p in preps]
     ns = [p.cfg.samples for p in preps]
     try:
         codes, k_done, wall = timed_chunks_many([s[0] for s in setups], [s[1] for s in setups],
@@ -644,12 +681,12 @@ def _run_compiled_many(preps: list, progress, threads: int = 1) -> tuple[list[tu
     return out, False
 
 
-def _compiled_setup(plant, controller, cfg, sensor, q, v, logs, extra):
+def _compiled_setup(plant, controller, cfg, sensor, q, v, logs, extra, actuation):
     """The fused plan of a run and its log buffers (the controller's go into ``extra``)."""
     from ofsmc.sim.fused import plan_fused
 
     n, nv = cfg.samples, plant.nv
-    plan = plan_fused(plant, controller, cfg, sensor, q, v)
+    plan = plan_fused(plant, controller, cfg, sensor, q, v, actuation)
     extra["q_d"], extra["qd_d"], extra["qdd_d"] = plan.run.QD, plan.run.QDD, plan.run.QDDD
     keys = plan.sample.keys  # the signals the controller's sample has
     rows = {k: n if k in keys else 0 for k in ("S", "theta_hat", "q_hat", "v_hat")}
@@ -661,6 +698,7 @@ def _compiled_setup(plant, controller, cfg, sensor, q, v, logs, extra):
             extra[k] = buffers[k]
     all_logs = dict(logs)
     all_logs.update(buffers)
+    all_logs.setdefault("tau_ext", np.empty((0, nv)))
     return plan, all_logs
 
 
