@@ -171,23 +171,41 @@ def get_argument_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_identify)
 
     p = sub.add_parser("bench", help="the cross-robot benchmark (local processes or Dask)")
-    p.add_argument("--robots", default=",".join(DEFAULT_ROBOTS),
-                   help="comma-separated robot names or URDF paths")
-    p.add_argument("--controllers", default=",".join(DEFAULT_CONTROLLERS),
-                   help="comma-separated NAME or NAME:VELOCITY (e.g. asmc:difference)")
+    p.add_argument("--robots", default=None,
+                   help="comma-separated robot names or URDF paths (default: "
+                   f"{','.join(DEFAULT_ROBOTS)}; with --robustness five arms)")
+    p.add_argument("--controllers", default=None,
+                   help="comma-separated NAME or NAME:VELOCITY (e.g. asmc:difference); default "
+                   f"{','.join(DEFAULT_CONTROLLERS)}; with --robustness the paper's six")
+    p.add_argument("--robustness", action="store_true",
+                   help="the robustness benchmark: each axis (--axes) swept alone over its "
+                   "severity levels, scored per robot × controller × axis (score: fraction "
+                   "succeeded; critical: the first level most seeds fail)")
+    p.add_argument("--axes", default=None, help="robustness axes, comma-separated: model, "
+                   "noise, torque_noise, torque_response, delay, perturbation; friction_loss, "
+                   "damping (MuJoCo plant). Default: the six, and the two with --plants …mujoco")
+    p.add_argument("--tolerance", type=float, default=None,
+                   help="robustness: success = no divergence and the worst joint's RMS error "
+                   "after 1 s ≤ this [rad] (default 0.05)")
+    p.add_argument("--charts", default=None, metavar="DIR",
+                   help="robustness: write the per-robot bar charts and per-axis heatmaps "
+                   "(PNG) and the scores (scores.json, scores.csv) into DIR")
     p.add_argument("--velocity", default=None,
                    help="velocity source for the state-feedback controllers listed without "
                    "':VELOCITY' (true, difference, levant, linear)")
-    p.add_argument("--seeds", type=int, default=1, help="run seeds 0…N−1 (default 1)")
-    p.add_argument("--noise", default="0,1", help="noise levels, multiples of the paper's "
-                   "(comma-separated; 1 = σ_q 1e-3 rad, σ_τ 0.5 N·m per 300 N·m of limit)")
-    p.add_argument("--mismatch", default="0.5", help="θ̂(0)/θ factors (comma-separated; "
+    p.add_argument("--seeds", type=int, default=None,
+                   help="run seeds 0…N−1 (default 1; with --robustness 3)")
+    p.add_argument("--noise", default=None, help="noise levels, multiples of the paper's "
+                   "(comma-separated; 1 = σ_q 1e-3 rad, σ_τ 0.5 N·m per 300 N·m of limit; "
+                   "default 0,1)")
+    p.add_argument("--mismatch", default=None, help="θ̂(0)/θ factors (comma-separated; "
                    "default 0.5: every model starts at half the true parameters)")
-    p.add_argument("--payload", default="0", help="payloads on the last link [kg]")
+    p.add_argument("--payload", default=None, help="payloads on the last link [kg] (default 0)")
     p.add_argument("--adaptation", default=None, metavar="LAWS",
                    help="adaptation laws of the adaptive rows, comma-separated (one row per "
                    f"law): {', '.join(ADAPTATION_LAWS)}; default each controller's own")
-    p.add_argument("--duration", type=float, default=8.0, help="[s] per run (default 8)")
+    p.add_argument("--duration", type=float, default=None,
+                   help="[s] per run (default 8; with --robustness 10)")
     p.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
     p.add_argument("--executor", default="local", choices=("local", "dask"))
     p.add_argument("--scheduler", help="address of an existing Dask scheduler")
@@ -387,6 +405,8 @@ class ProgressBar:
         self.enabled = self.mode != "none"
         self._bar = None
         self._last, self._done = -math.inf, -1
+        self._start: float | None = None
+        self._first = 0
 
     def __call__(self, done: int, total: int, *_: object) -> None:
         _TICKER.stop()  # the work has begun: compiling is over
@@ -396,10 +416,16 @@ class ProgressBar:
             import time
 
             now = time.monotonic()
+            if self._start is None:
+                self._start, self._first = now, done
             if (now - self._last >= 1.0 or done >= total) and done != self._done:
                 self._last, self._done = now, done
+                eta = ""
+                if self._first < done < total:  # the rate so far, of what ran here
+                    rate = (done - self._first) / max(now - self._start, 1e-9)
+                    eta = f", ETA {(total - done) / rate:.0f} s"
                 print(f"ofsmc: {self.label} {done * self.scale:.6g}/{total * self.scale:.6g} "
-                      f"{self.unit}", file=sys.stderr, flush=True)
+                      f"{self.unit}{eta}", file=sys.stderr, flush=True)
             return
         if self._bar is None:
             from tqdm import tqdm
@@ -737,9 +763,29 @@ def cmd_bench(args: argparse.Namespace) -> int:
     import time
 
     from ofsmc.bench import RowCache, format_table, make_rows, parse_controller, run_rows
+    from ofsmc.bench import robustness as rb
+    from ofsmc.bench.sweep import DEFAULT_CONTROLLERS, DEFAULT_ROBOTS
 
-    robots = _names("robots", args.robots)
-    controllers = _names("controllers", args.controllers)
+    robust = args.robustness
+    if robust:  # what the robustness sweep sets itself is refused by name, never dropped
+        for flag, value in (("--noise", args.noise), ("--mismatch", args.mismatch),
+                            ("--payload", args.payload), ("--adaptation", args.adaptation)):
+            if value is not None:
+                raise ConfigError(f"{flag} does not apply with --robustness: each axis is "
+                                  "swept alone from the nominal run (exact model, no noise); "
+                                  "use --axes")
+    else:
+        for flag, value in (("--axes", args.axes), ("--tolerance", args.tolerance),
+                            ("--charts", args.charts)):
+            if value is not None:
+                raise ConfigError(f"{flag} applies to the robustness benchmark: add "
+                                  "--robustness")
+    robots = _names("robots", args.robots or ",".join(
+        rb.DEFAULT_ROBUSTNESS_ROBOTS if robust else DEFAULT_ROBOTS))
+    controllers = _names("controllers", args.controllers or ",".join(
+        rb.DEFAULT_ROBUSTNESS_CONTROLLERS if robust else DEFAULT_CONTROLLERS))
+    seeds = args.seeds if args.seeds is not None else (3 if robust else 1)
+    duration = args.duration if args.duration is not None else (10.0 if robust else 8.0)
     if args.velocity:
         from ofsmc.control.factory import STATE_FEEDBACK
 
@@ -747,20 +793,34 @@ def cmd_bench(args: argparse.Namespace) -> int:
                        for c in controllers]
     for c in controllers:
         parse_controller(c)
-    if args.duration is None or not args.duration > 0:
-        raise ConfigError(f"--duration {args.duration} must be > 0")
-    rows = make_rows(robots, controllers, seeds=args.seeds,
-                     noise=_floats("noise", args.noise, _nonneg),
-                     mismatch=_floats("mismatch", args.mismatch, _positive),
-                     payload=_floats("payload", args.payload, _nonneg), duration=args.duration,
-                     lock=_lock_option(args.lock), friction=args.friction,
-                     armature=args.armature, repair_inertia=args.repair_inertia,
-                     path=args.path or "auto",
-                     plants=tuple(x.lower() for x in _names("plants",
-                                                            args.plants or "pinocchio")),
-                     adaptation=(None if args.adaptation is None
-                                 else _names("adaptation", args.adaptation)),
-                     integrator=args.integrator or "rk4")
+    if not duration > 0:
+        raise ConfigError(f"--duration {duration} must be > 0")
+    plants = tuple(x.lower() for x in _names("plants", args.plants or "pinocchio"))
+    tolerance = rb.TOLERANCE if args.tolerance is None else args.tolerance
+    if robust:
+        if any((args.lock, args.friction, args.armature, args.repair_inertia, args.path)):
+            raise ConfigError("--lock/--friction/--armature/--repair-inertia/--path do not "
+                              "apply with --robustness (each axis from the nominal run)")
+        if not (math.isfinite(tolerance) and tolerance > 0):
+            raise ConfigError(f"--tolerance {tolerance} must be a finite value > 0 [rad]")
+        axes = (None if args.axes is None else _names("axes", args.axes))
+        if axes is None and "mujoco" not in plants:
+            axes = [a for a in rb.AXES if a not in rb.MUJOCO_AXES]
+        rows = rb.make_robustness_rows(robots, controllers, axes=axes, seeds=seeds,
+                                       duration=duration, plants=plants,
+                                       integrator=args.integrator or "rk4")
+    else:
+        rows = make_rows(robots, controllers, seeds=seeds,
+                         noise=_floats("noise", args.noise or "0,1", _nonneg),
+                         mismatch=_floats("mismatch", args.mismatch or "0.5", _positive),
+                         payload=_floats("payload", args.payload or "0", _nonneg),
+                         duration=duration, lock=_lock_option(args.lock),
+                         friction=args.friction, armature=args.armature,
+                         repair_inertia=args.repair_inertia, path=args.path or "auto",
+                         plants=plants,
+                         adaptation=(None if args.adaptation is None
+                                     else _names("adaptation", args.adaptation)),
+                         integrator=args.integrator or "rk4")
     if args.scheduler:
         from ofsmc.bench.executors import check_address
 
@@ -791,6 +851,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
               f"rows are {kept}; the interrupted ones are not results", file=sys.stderr)
         return exit_code()
     wall = time.perf_counter() - t0
+    if robust:
+        return _robustness_report(args, table, rows, wall, tolerance)
     if args.csv:
         from pathlib import Path
 
@@ -810,6 +872,49 @@ def cmd_bench(args: argparse.Namespace) -> int:
         print(f"\n{len(table)} rows, {n_div} diverged; {wall:.1f} s wall on {args.workers} "
               f"{args.executor} worker(s), {platform.processor() or platform.machine()}, "
               f"{__import__('os').cpu_count()} cores")
+    return 0
+
+
+def _robustness_report(args, table, rows, wall: float, tolerance: float) -> int:
+    """The robustness sweep's scores: printed (or ``--json``), ``--csv``, ``--charts DIR``."""
+    import csv
+    import io
+    import platform
+    from pathlib import Path
+
+    from ofsmc._files import atomic_write
+    from ofsmc.bench import robustness as rb
+
+    scores = rb.scores(table, tolerance)
+    robot_s = sum(r["duration"] for r in rows)
+
+    def csv_text() -> str:
+        buf = io.StringIO()
+        keys = ["robot", "plant", "controller", "axis", "score", "critical", "unit",
+                "tolerance"]
+        writer = csv.DictWriter(buf, fieldnames=keys, extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(scores)
+        return buf.getvalue()
+
+    if args.csv:
+        atomic_write(Path(args.csv), csv_text())
+    if args.charts:
+        folder = Path(args.charts)
+        rb.write_charts(scores, folder)
+        atomic_write(folder / "scores.json", json.dumps(scores, indent=1))
+        atomic_write(folder / "scores.csv", csv_text())
+        atomic_write(folder / "runs.json", json.dumps(table))
+    if args.json:
+        for s in scores:
+            print(json.dumps(s))
+        return 0
+    print(rb.format_scores(scores))
+    print(f"\nscore: fraction of levels × seeds with no divergence and the worst joint's RMS "
+          f"error after 1 s ≤ {tolerance:g} rad; (critical): the first level most seeds fail")
+    print(f"{len(rows)} runs, {robot_s:.0f} robot-s in {wall:.1f} s wall: {robot_s / wall:.0f} "
+          f"robot-s/s on {args.workers} {args.executor} worker(s), "
+          f"{platform.processor() or platform.machine()}")
     return 0
 
 

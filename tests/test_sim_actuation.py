@@ -124,6 +124,7 @@ def test_the_draws_are_seeded_and_leave_the_noise_as_it_was() -> None:
 @pytest.mark.parametrize("kwargs,match", [
     ({"actuator": {"time_constant": -0.1}}, "actuator.time_constant=-0.1"),
     ({"actuator": {"rate_limit": 0.0}}, "rate limit of 0 applies no torque"),
+    ({"actuator": {"rate_limit": float("inf")}}, "actuator.rate_limit=inf"),
     ({"actuator": {"time_constant": float("inf")}}, "actuator.time_constant=inf"),
     ({"disturbance": {"impulses": -1}}, "disturbance.impulses=-1"),
     ({"disturbance": {"impulses": 1.5}}, "disturbance.impulses=1.5"),

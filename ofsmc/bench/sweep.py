@@ -87,6 +87,8 @@ class BenchRow:
     plant: str = "pinocchio"
     adaptation: str | None = None
     integrator: str = "rk4"
+    axis: str | None = None  # a robustness axis (:mod:`ofsmc.bench.robustness`) and its level
+    level: float = 0.0
 
     def __post_init__(self) -> None:
         from ofsmc.control.registry import ADAPTATION_LAWS, REGISTRY
@@ -115,6 +117,16 @@ class BenchRow:
         if self.plant == "mujoco" and self.integrator not in MUJOCO_INTEGRATORS:
             raise ConfigError(f"integrator={self.integrator!r}: the MuJoCo plant integrates "
                               f"with {' or '.join(MUJOCO_INTEGRATORS)}")
+        if self.axis is not None:
+            from ofsmc.bench.robustness import AXES, MUJOCO_AXES
+
+            if self.axis not in AXES:
+                raise ConfigError(f"robustness axis {self.axis!r} is unknown; expected one of "
+                                  f"{', '.join(AXES)}")
+            if self.axis in MUJOCO_AXES and self.plant != "mujoco":
+                raise ConfigError(f"robustness axis {self.axis!r} acts on the MuJoCo plant")
+            if not (math.isfinite(self.level) and self.level >= 0):
+                raise ConfigError(f"level={self.level} must be finite and ≥ 0")
         if self.lock is not None:
             object.__setattr__(self, "lock", tuple(self.lock))
         checks = ((self.duration > 0, "duration", "> 0"), (self.dt > 0, "dt", "> 0"),
@@ -271,9 +283,48 @@ def _scenario(row: BenchRow, *, limits: bool = True):
                               noise=noise, path=row.path, integrator=row.integrator)
     from ofsmc.sim import PlantConfig
 
+    plant = PlantConfig(engine=row.plant)
+    if row.axis is not None and row.level > 0:
+        scn, sim, plant = _robustness_axis(row, scn, sim, plant, limits)
     return dataclasses.replace(scn, controller=spec, sim=sim, payload=row.payload,
-                               plant=PlantConfig(engine=row.plant),
-                               name=f"{row.label}-{row.controller}")
+                               plant=plant, name=f"{row.label}-{row.controller}")
+
+
+def _robustness_axis(row: BenchRow, scn, sim, plant, limits: bool):
+    """The scenario, SimConfig and PlantConfig of a robustness row at its level (the axes of
+    :mod:`ofsmc.bench.robustness`; the torque scales per joint: its effort limit)."""
+    from ofsmc.sim import ActuatorConfig, DisturbanceConfig, NoiseConfig, PlantConfig
+
+    s = float(row.level)
+    effort = np.ones(1)
+    if limits:  # the cache key needs only the level (the limits are in the robot's files)
+        from ofsmc.scenarios.base import scenario_robot
+
+        lim = scenario_robot(scn).effort_limit
+        effort = np.where(np.isfinite(lim), lim, 300.0)
+
+    def scaled(x: float) -> tuple[float, ...]:
+        return tuple(float(v) for v in x * effort)
+
+    if row.axis == "model":
+        scn = dataclasses.replace(scn, theta_hat_factor=1.0 - s)
+    elif row.axis == "noise":
+        sim = dataclasses.replace(sim, noise=NoiseConfig(sigma_q=s))
+    elif row.axis == "torque_noise":
+        sim = dataclasses.replace(sim, noise=NoiseConfig(sigma_tau=scaled(s)))
+    elif row.axis == "torque_response":
+        sim = dataclasses.replace(sim, actuator=ActuatorConfig(time_constant=s))
+    elif row.axis == "delay":
+        sim = dataclasses.replace(sim, noise=NoiseConfig(delay=round(s)))
+    elif row.axis == "perturbation":
+        sim = dataclasses.replace(sim, disturbance=DisturbanceConfig(
+            impulses=3, impulse=scaled(0.02 * s), steps=1, step=scaled(s), step_duration=0.2,
+            start=min(1.0, 0.5 * row.duration)))
+    elif row.axis == "friction_loss":
+        plant = PlantConfig(engine="mujoco", frictionloss=scaled(s))
+    elif row.axis == "damping":
+        plant = PlantConfig(engine="mujoco", damping=s)
+    return scn, sim, plant
 
 
 def run_batch(rows: list[BenchRow]) -> list[dict[str, Any]]:
@@ -324,6 +375,7 @@ def _table_row(row: BenchRow, result, wall: float) -> dict[str, Any]:
         "diverged": result.status == "diverged",
         "t_end": result.t_end,
         "rms_error": worst("rms_error"),
+        "rms_error_after": worst("rms_error_after"),
         "max_error": worst("max_error"),
         "rms_torque": worst("rms_torque"),
         "chattering": worst("chattering"),

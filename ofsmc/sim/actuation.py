@@ -41,15 +41,16 @@ from ofsmc.errors import ConfigError
 __all__ = ["Actuation", "ActuatorConfig", "DisturbanceConfig", "actuator_update"]
 
 
-def _per_joint(name: str, value, *, allow_inf: bool = False) -> None:
-    arr = np.asarray(value, dtype=float)
-    ok = arr.ndim <= 1 and arr.size > 0 and not np.any(np.isnan(arr)) and np.all(arr >= 0)
-    if ok and not allow_inf:
-        ok = bool(np.all(np.isfinite(arr)))
+def _per_joint(name: str, value) -> None:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        arr = np.array([np.nan])
+    ok = (arr.ndim <= 1 and arr.size > 0 and bool(np.all(np.isfinite(arr)))
+          and bool(np.all(arr >= 0)))
     if not ok:
-        raise ConfigError(f"{name}={value!r}: expected values ≥ 0"
-                          + (" (inf: none)" if allow_inf else ", finite")
-                          + ", a scalar or one per joint")
+        raise ConfigError(f"{name}={value!r}: expected finite values ≥ 0, a scalar or one "
+                          "per joint")
 
 
 @dataclass(frozen=True)
@@ -58,27 +59,28 @@ class ActuatorConfig:
 
     Attributes:
         time_constant: T_a [s] of the first-order lag (0: none); scalar or per joint.
-        rate_limit: R, the largest |dτ/dt| [N·m/s] (inf: none); scalar or per joint.
+        rate_limit: R, the largest |dτ/dt| [N·m/s] (``None``: none); scalar or per joint.
     """
 
     time_constant: float | tuple[float, ...] = 0.0
-    rate_limit: float | tuple[float, ...] = math.inf
+    rate_limit: float | tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
         _per_joint("actuator.time_constant", self.time_constant)
-        _per_joint("actuator.rate_limit", self.rate_limit, allow_inf=True)
-        if np.any(np.asarray(self.rate_limit, dtype=float) == 0):
-            raise ConfigError(f"actuator.rate_limit={self.rate_limit!r}: a rate limit of 0 "
-                              "applies no torque at all; expected > 0 (inf: none)")
+        if self.rate_limit is not None:
+            _per_joint("actuator.rate_limit", self.rate_limit)
+            if np.any(np.asarray(self.rate_limit, dtype=float) == 0):
+                raise ConfigError(f"actuator.rate_limit={self.rate_limit!r}: a rate limit of "
+                                  "0 applies no torque at all; expected > 0 (None: none)")
 
     @property
     def active(self) -> bool:
         return bool(np.any(np.asarray(self.time_constant, dtype=float) > 0)
-                    or np.any(np.isfinite(np.asarray(self.rate_limit, dtype=float))))
+                    or self.rate_limit is not None)
 
     def as_dict(self) -> dict:
         return {"time_constant": _plain(self.time_constant),
-                "rate_limit": _plain(self.rate_limit)}
+                "rate_limit": None if self.rate_limit is None else _plain(self.rate_limit)}
 
 
 @dataclass(frozen=True)
@@ -149,7 +151,8 @@ class Actuation:
         self.actuator, self.disturbance = actuator, disturbance
         self.nv, self.n, self.dt = nv, n_samples, dt
         T = broadcast_vector("actuator.time_constant", actuator.time_constant, nv)
-        R = np.asarray(actuator.rate_limit, dtype=float)  # inf allowed: no limit
+        R = np.asarray(math.inf if actuator.rate_limit is None else actuator.rate_limit,
+                       dtype=float)  # inf: no limit
         R = np.full(nv, float(R)) if R.ndim == 0 else R.copy()
         if R.shape != (nv,):
             raise ConfigError(f"actuator.rate_limit={actuator.rate_limit!r}: expected a scalar "
