@@ -886,7 +886,7 @@ def _robustness_report(args, table, rows, wall: float, tolerance: float) -> int:
     from ofsmc.bench import robustness as rb
 
     scores = rb.scores(table, tolerance)
-    robot_s = sum(r["duration"] for r in rows)
+    robot_s = sum(r.duration for r in rows)
 
     def csv_text() -> str:
         buf = io.StringIO()
@@ -991,7 +991,7 @@ def _preload() -> None:
     from ofsmc._numba_cache import is_cold
 
     if is_cold():
-        print("ofsmc: first use: compiling the numba kernels, once (about 30 s for a run, "
+        print("ofsmc: first use: compiling the numba kernels, once (about a minute for a run, "
               "1–2 min for paper or bench on 2 cores); later commands load them in about a "
               "second", file=sys.stderr, flush=True)
         _TICKER.start()
