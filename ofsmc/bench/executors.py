@@ -164,11 +164,16 @@ def run_rows(rows: Sequence[BenchRow], *, executor: str = "local", workers: int 
     return [results[i] for i in range(len(rows))]
 
 
+#: the most rows one batch runs side by side in a worker
+MAX_BATCH = 32
+
+
 def batches(rows, todo, workers: int) -> list[list[int]]:
     """The rows to run, grouped by robot (each group shares the robot's load in its worker),
-    large groups split so that every worker gets work: at most ``max(1, len(todo) //
-    (2 workers))`` rows per batch."""
-    size = max(1, len(todo) // (2 * workers))
+    large groups split so that every worker gets work and the progress moves: at most
+    ``max(1, min(len(todo) // (2 workers), 32))`` rows per batch (32 runs' logs at once in a
+    worker: a few hundred MB for 10 s of a 7-joint arm)."""
+    size = max(1, min(len(todo) // (2 * workers), MAX_BATCH))
     groups: dict[str, list[int]] = {}
     for i in todo:
         groups.setdefault(rows[i].robot, []).append(i)
