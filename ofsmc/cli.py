@@ -839,6 +839,9 @@ def cmd_bench(args: argparse.Namespace) -> int:
         finished[0] = done
         progress(done, total, row)
 
+    quiet = _DropDivergences()  # robustness: divergences are results, counted in the report
+    if robust:
+        logging.getLogger("ofsmc.sim.loop").addFilter(quiet)
     try:
         table = run_rows(rows, executor=args.executor, workers=args.workers,
                          scheduler=args.scheduler, cache=cache, progress=counting)
@@ -850,6 +853,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
         print(f"\nofsmc: bench interrupted after {finished[0]} of {len(rows)} rows; finished "
               f"rows are {kept}; the interrupted ones are not results", file=sys.stderr)
         return exit_code()
+    finally:
+        logging.getLogger("ofsmc.sim.loop").removeFilter(quiet)
     wall = time.perf_counter() - t0
     if robust:
         return _robustness_report(args, table, rows, wall, tolerance)
@@ -910,8 +915,10 @@ def _robustness_report(args, table, rows, wall: float, tolerance: float) -> int:
             print(json.dumps(s))
         return 0
     print(rb.format_scores(scores))
+    n_div = sum(r["diverged"] for r in table)
     print(f"\nscore: fraction of levels × seeds with no divergence and the worst joint's RMS "
-          f"error after 1 s ≤ {tolerance:g} rad; (critical): the first level most seeds fail")
+          f"error after 1 s ≤ {tolerance:g} rad; (critical): the first level most seeds fail; "
+          f"{n_div} of the runs diverged (failures, not errors)")
     print(f"{len(rows)} runs, {robot_s:.0f} robot-s in {wall:.1f} s wall: {robot_s / wall:.0f} "
           f"robot-s/s on {args.workers} {args.executor} worker(s), "
           f"{platform.processor() or platform.machine()}")
