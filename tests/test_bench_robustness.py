@@ -123,3 +123,17 @@ def test_what_does_not_apply_is_refused_by_name(argv, match, capsys) -> None:
                        capsys)
     assert code != 0
     assert_one_line_error(err, match)
+
+
+def test_the_mujoco_axes_run_on_the_mujoco_plant() -> None:
+    """friction_loss and damping act on MuJoCo's joints: the tracking error grows with the
+    level (a friction loss the model does not know is what the light wrists feel first)."""
+    pytest.importorskip("mujoco")
+    rows = rb.make_robustness_rows(["panda"], ["aofbsmc"], axes=["friction_loss", "damping"],
+                                   seeds=1, duration=1.5, plants=("mujoco",))
+    table = run_rows(rows)
+    assert {r["plant"] for r in table} == {"mujoco"} and len(table) == 16
+    for axis in ("friction_loss", "damping"):
+        errs = [r["rms_error"] for r in table if r["axis"] == axis]
+        assert errs[-1] > 10 * errs[0], (axis, errs)
+    assert {s["axis"] for s in rb.scores(table)} == {"friction_loss", "damping"}
