@@ -29,7 +29,7 @@ __all__ = [
 ]
 
 #: the codes of :meth:`Reference.compiled` (defined here only)
-NOT_COMPILED, SINUSOID, FILTERED_SQUARE, SUM_OF_SINES, FOURIER = 0, 1, 2, 3, 4
+NOT_COMPILED, SINUSOID, FILTERED_SQUARE, HARMONICS = 0, 1, 2, 3
 
 
 class Reference(ABC):
@@ -44,7 +44,7 @@ class Reference(ABC):
     def compiled(self) -> tuple[int, FloatArray]:
         """``(code, parameters)`` of this reference's compiled form in the compiled control
         sample (:mod:`ofsmc.control.sample`, evaluated by :func:`reference_at`):
-        :data:`SINUSOID`, :data:`FILTERED_SQUARE`, :data:`SUM_OF_SINES`, :data:`FOURIER`;
+        :data:`SINUSOID`, :data:`FILTERED_SQUARE`, :data:`HARMONICS` (sums of sines, Fourier);
         :data:`NOT_COMPILED` means none, and the step calls the reference from Python
         (~40 µs a sample for a NumPy one, against ~0.2 µs compiled)."""
         return NOT_COMPILED, np.zeros(0)
@@ -248,19 +248,19 @@ def reference_at(code, ref, t, q, qd, qdd):
                   ref[4 * n:5 * n], ref[5 * n:6 * n], q, qd, qdd)
     elif code == FILTERED_SQUARE:
         _filtered_square(t, ref[0], ref[1], ref[2:2 + n], ref[2 + n:2 + 2 * n], q, qd, qdd)
-    elif code == SUM_OF_SINES:
-        k = (ref.size - n) // (3 * n)
-        _sum_of_sines(t, ref[:n], ref[n:n + n * k], ref[n + n * k:n + 2 * n * k],
-                      ref[n + 2 * n * k:], k, q, qd, qdd)
-    elif code == FOURIER:
-        k = (ref.size - n - 1) // (3 * n)
-        _fourier(t, ref[0], ref[1:n + 1], ref[n + 1:n + 1 + n * k],
-                 ref[n + 1 + n * k:n + 1 + 2 * n * k], ref[n + 1 + 2 * n * k:], k, q, qd, qdd)
+    elif code == HARMONICS:
+        k = (ref.size - n) // (4 * n)
+        m = n * k
+        _harmonics(t, ref[:n], ref[n:n + m], ref[n + m:n + 2 * m], ref[n + 2 * m:n + 3 * m],
+                   ref[n + 3 * m:], k, q, qd, qdd)
 
 
 @njit(cache=True)
-def _sum_of_sines(t, offset, w, phase, a, k, q, qd, qdd):
-    """:class:`SumOfSines` at t (w, phase, a: (n, K) row-major); the sums in index order."""
+def _harmonics(t, offset, w, phase, alpha, beta, k, q, qd, qdd):
+    r"""A sum of harmonics per joint at t (w, phase, alpha, beta: (n, K) row-major):
+    :math:`q_i = c_i + \sum_j \alpha_{ij} \sin\phi_{ij} + \beta_{ij} \cos\phi_{ij}`,
+    :math:`\phi_{ij} = \omega_{ij} t + \varphi_{ij}`, and its exact derivatives —
+    :class:`SumOfSines` (β = 0) and :class:`FourierSeries` (α = a/ω, β = −b/ω, φ = 0)."""
     for i in range(q.size):
         sq = 0.0
         sv = 0.0
@@ -269,31 +269,13 @@ def _sum_of_sines(t, offset, w, phase, a, k, q, qd, qdd):
             e = i * k + j
             arg = w[e] * t + phase[e]
             sn, cs = math.sin(arg), math.cos(arg)
-            sq += a[e] * sn
-            sv += a[e] * w[e] * cs
-            sa += a[e] * w[e] * w[e] * sn
+            x = alpha[e] * sn + beta[e] * cs
+            sq += x
+            sv += w[e] * (alpha[e] * cs - beta[e] * sn)
+            sa += w[e] * w[e] * x
         q[i] = offset[i] + sq
         qd[i] = sv
         qdd[i] = -sa
-
-
-@njit(cache=True)
-def _fourier(t, w0, center, a, b, w, k, q, qd, qdd):
-    """:class:`FourierSeries` at t (a, b, w: (n, L) row-major); the sums in index order."""
-    for i in range(q.size):
-        sq = 0.0
-        sv = 0.0
-        sa = 0.0
-        for j in range(k):
-            e = i * k + j
-            wl = w[e]
-            sn, cs = math.sin(wl * t), math.cos(wl * t)
-            sq += a[e] / wl * sn - b[e] / wl * cs
-            sv += a[e] * cs + b[e] * sn
-            sa += -a[e] * wl * sn + b[e] * wl * cs
-        q[i] = center[i] + sq
-        qd[i] = sv
-        qdd[i] = sa
 
 
 @njit(cache=True)
@@ -357,8 +339,8 @@ class SumOfSines(Reference):
 
     def compiled(self) -> tuple[int, FloatArray]:
         a = np.broadcast_to(self._a, self._w.shape)  # (n, 1): the amplitude per joint
-        return SUM_OF_SINES, np.concatenate([self.offset, self._w.ravel(),
-                                             self._phase.ravel(), a.ravel()])
+        return HARMONICS, np.concatenate([self.offset, self._w.ravel(), self._phase.ravel(),
+                                          a.ravel(), np.zeros(self._w.size)])
 
     def sample(self, times: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
         return _sample_compiled(self, times)
@@ -459,8 +441,8 @@ class FourierSeries(Reference):
 
     def compiled(self) -> tuple[int, FloatArray]:
         w = np.broadcast_to(self._w, self.a.shape)
-        return FOURIER, np.concatenate([[self._w[0, 0]], self.center, self.a.ravel(),
-                                        self.b.ravel(), w.ravel()])
+        return HARMONICS, np.concatenate([self.center, w.ravel(), np.zeros(w.size),
+                                          (self.a / w).ravel(), (-self.b / w).ravel()])
 
     def sample(self, times: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
         return _sample_compiled(self, times)
