@@ -50,8 +50,7 @@ def fused_support(controller) -> str:
 
 
 class Plant(NamedTuple):
-    """The plant's compiled tree, parameters, armature and joint friction; the parameters
-    from sample ``k_payload`` on (a payload that arrives during the run)."""
+    """The plant's compiled tree, parameters, armature and joint friction."""
 
     tree: Tree
     pi: np.ndarray
@@ -59,26 +58,33 @@ class Plant(NamedTuple):
     damping: np.ndarray
     coulomb: np.ndarray
     friction: bool
+
+
+class Effects(NamedTuple):
+    """The actuators and disturbances of a run (the Pinocchio path's
+    :class:`~ofsmc.sim.actuation.Actuation`): the lag's gains, rate limit per sample and
+    state, the external torque of every sample (0 rows: none), the plant's parameters from
+    sample ``k_payload`` on. A run without any is given ``None`` instead: the loop is then
+    compiled without them (numba drops the branches), at no cost per sample."""
+
+    actuator: bool
+    alpha: np.ndarray
+    rate_dt: np.ndarray
+    state: np.ndarray
+    w_ext: np.ndarray
     pi_after: np.ndarray
     k_payload: int
 
 
 class Sensing(NamedTuple):
     """The sensor's draws (the Pinocchio path's :class:`~ofsmc.sim.Sensor`, the same seeded
-    noise), its resolution and delay [samples], whether the controller reads q̇; the
-    actuators and the external torques (the Pinocchio path's
-    :class:`~ofsmc.sim.actuation.Actuation`)."""
+    noise), its resolution and delay [samples], and whether the controller reads q̇."""
 
     w_q: np.ndarray
     w_tau: np.ndarray
     resolution: float
     delay: int
     reads_velocity: bool
-    actuator: bool  # the actuators' lag and rate limit (:mod:`ofsmc.sim.actuation`)
-    alpha: np.ndarray
-    rate_dt: np.ndarray
-    act_state: np.ndarray
-    w_ext: np.ndarray  # the external torque of every sample (0 rows: none)
 
 
 class Run(NamedTuple):
@@ -135,6 +141,7 @@ class FusedPlan:
     limits: np.ndarray
     nv: int
     p: int
+    effects: Effects | None = None
 
 
 def plan_fused(plant, controller, cfg, sensor, q0, v0, actuation=None) -> FusedPlan:
@@ -150,9 +157,13 @@ def plan_fused(plant, controller, cfg, sensor, q0, v0, actuation=None) -> FusedP
     nv = plant.robot.nv
     if actuation is None:
         actuation = Actuation(cfg.actuator, cfg.disturbance, nv, cfg.samples, cfg.dt, cfg.seed)
-    pi_after = tree.pi
-    if actuation.k_payload < cfg.samples:
-        pi_after = plant.robot.with_payload(cfg.disturbance.payload).compiled_tree().pi
+    effects = None
+    if actuation.active or actuation.w_ext.shape[0] or actuation.k_payload < cfg.samples:
+        pi_after = tree.pi
+        if actuation.k_payload < cfg.samples:
+            pi_after = plant.robot.with_payload(cfg.disturbance.payload).compiled_tree().pi
+        effects = Effects(bool(actuation.active), actuation.alpha, actuation.rate_dt,
+                          actuation.state, actuation.w_ext, pi_after, int(actuation.k_payload))
     sample = CompiledSample(controller)
     ref0 = controller.reference(0.0)
     v_obs0 = ref0[1].copy() if cfg.v0 is None else v0.copy()
@@ -164,19 +175,18 @@ def plan_fused(plant, controller, cfg, sensor, q0, v0, actuation=None) -> FusedP
     delay = int(cfg.noise.delay)
     return FusedPlan(
         plant=Plant(Tree(tree.parent, tree.kind, tree.axis, tree.rot, tree.pos, tree.gravity),
-                    tree.pi, tree.armature, plant.damping, plant.coulomb, bool(plant.friction),
-                    pi_after, int(actuation.k_payload)),
+                    tree.pi if effects is None else tree.pi.copy(),  # a payload writes it
+                    tree.armature, plant.damping, plant.coulomb, bool(plant.friction)),
         sensing=Sensing(sensor.w_q if sensor.w_q is not None else np.zeros((0, nv)),
                         sensor.w_tau if sensor.w_tau is not None else np.zeros((0, nv)),
                         0.0 if res is None else float(res), delay,
-                        sample.vel == MEASURED, bool(actuation.active), actuation.alpha,
-                        actuation.rate_dt, actuation.state, actuation.w_ext),
+                        sample.vel == MEASURED),
         run=Run(QD, QDD, QDDD, cfg.dt, cfg.dt / cfg.substeps, int(cfg.substeps),
                 cfg.max_position ** 2, cfg.max_velocity ** 2,
                 list(INTEGRATORS).index(cfg.integrator)),
         state=PlantState(q0.copy(), v0.copy(), np.zeros((delay + 1, nv)),
                          np.zeros(1, dtype=np.int64)),
-        sample=sample, limits=controller.limits, nv=nv, p=sample.p)
+        sample=sample, limits=controller.limits, nv=nv, p=sample.p, effects=effects)
 
 
 def reference_table(reference, n: int, dt: float) -> tuple[np.ndarray, ...]:
@@ -190,7 +200,7 @@ def fused_args(plan: FusedPlan, logs: dict) -> tuple:
     cs = plan.sample
     return (plan.plant, plan.sensing, plan.run, plan.state,
             (cs.F, cs.I, cs.X, cs.XI, cs.W, cs.out), plan.limits,
-            Logs(*(logs[k] for k in Logs._fields)))
+            Logs(*(logs[k] for k in Logs._fields)), plan.effects)
 
 
 def run_fused(plan: FusedPlan, logs: dict, k0: int, k1: int) -> tuple[int, int]:
@@ -276,7 +286,7 @@ def timed_chunks_many(plans: list[FusedPlan], logs: list[dict], ns: list[int], p
 
 
 @njit(cache=False, inline="always")  # internal: compiled with its caller (see _numba_cache)
-def _accel(pl, pi, q, v, tau, out, R, P, net, ws):
+def _accel(pl, q, v, tau, out, R, P, net, ws):
     """The plant's acceleration under the held torque minus its joint friction."""
     tr = pl.tree
     T.joint_transforms(tr.parent, tr.kind, tr.axis, tr.rot, tr.pos, q, R, P)
@@ -286,11 +296,11 @@ def _accel(pl, pi, q, v, tau, out, R, P, net, ws):
             net[i] = tau[i] - (pl.damping[i] * v[i]
                                + pl.coulomb[i] * math.tanh(v[i] / COULOMB_VELOCITY))
         held = net
-    T.aba_ws((tr.parent, tr.kind, tr.axis, R, P), pi, tr.g, pl.armature, v, held, out, ws)
+    T.aba_ws((tr.parent, tr.kind, tr.axis, R, P), pl.pi, tr.g, pl.armature, v, held, out, ws)
 
 
 @njit(cache=False, inline="always")  # internal: compiled with its caller (see _numba_cache)
-def _plant_step(pl, pi, code, q, v, ta, h, Qs, Vs, As, R, P, net, ws):
+def _plant_step(pl, code, q, v, ta, h, Qs, Vs, As, R, P, net, ws):
     """One step of the plant's integrator (``code``: 0 RK4, 1 the midpoint rule, 2
     semi-implicit Euler) of ``(q, v)`` in place with ``ta`` held: the Pinocchio path's stage
     arithmetic (:mod:`ofsmc.sim.kernels`), its accelerations from one call site (one inlined
@@ -301,7 +311,7 @@ def _plant_step(pl, pi, code, q, v, ta, h, Qs, Vs, As, R, P, net, ws):
         Qs[0, i] = q[i]
         Vs[0, i] = v[i]
     for st in range(stages):
-        _accel(pl, pi, Qs[st], Vs[st], ta, As[st], R, P, net, ws)
+        _accel(pl, Qs[st], Vs[st], ta, As[st], R, P, net, ws)
         if st < stages - 1:
             c = h if st == 2 else 0.5 * h
             stage(q, v, Vs[st], As[st], c, Qs[st + 1], Vs[st + 1])
@@ -317,13 +327,13 @@ def _plant_step(pl, pi, code, q, v, ta, h, Qs, Vs, As, R, P, net, ws):
 
 
 @njit(cache=True, nogil=True)
-def _chunk(k0, k1, pl, se, run, st, ctl, lim, L):
+def _chunk(k0, k1, pl, se, run, st, ctl, lim, L, eff):
     """Samples ``[k0, k1)``: sensor → the compiled control sample → logs → RK4 plant."""
     F, I, X, XI, W, out = ctl
     c, s, w, o = unpack(F, I, X, XI, W, out)
     q, v = st.q, st.v
     n = q.size
-    qm, ta, tp = np.empty(n), np.empty(n), np.empty(n)
+    qm, ta = np.empty(n), np.empty(n)
     Qs, Vs, As = np.empty((4, n)), np.empty((4, n)), np.empty((4, n))  # RK4's stages
     R, P, net = np.empty((n, 3, 3)), np.empty((n, 3)), np.empty(n)
     ws = T.aba_workspace(n)  # the plant's: the dynamics allocate nothing per sample
@@ -361,13 +371,13 @@ def _chunk(k0, k1, pl, se, run, st, ctl, lim, L):
             L.theta_hat[k, c_] = o.theta[c_]
         for i in range(n):
             ta[i] = o.tau[i] + (se.w_tau[k, i] if se.w_tau.shape[0] > 0 else 0.0)
-        if se.actuator:
-            actuator_update(se.act_state, ta, se.alpha, se.rate_dt, ta)
+        if eff is not None:  # the actuators, a payload that arrives (else compiled out)
+            if eff.actuator:
+                actuator_update(eff.state, ta, eff.alpha, eff.rate_dt, ta)
+            if k == eff.k_payload:  # the plan's own copy of π: the truth from now on
+                for j in range(pl.pi.size):
+                    pl.pi[j] = eff.pi_after[j]
         for i in range(n):
-            tp[i] = ta[i]
-            if se.w_ext.shape[0] > 0:
-                tp[i] += se.w_ext[k, i]
-                L.tau_ext[k, i] = se.w_ext[k, i]
             L.q[k, i] = q[i]
             L.v[k, i] = v[i]
             L.q_meas[k, i] = qm[i]
@@ -379,11 +389,14 @@ def _chunk(k0, k1, pl, se, run, st, ctl, lim, L):
             if L.q_hat.shape[0] > 0:
                 L.q_hat[k, i] = o.q_hat[i]
                 L.v_hat[k, i] = o.v_hat[i]
+        if eff is not None and eff.w_ext.shape[0] > 0:  # the external torque joins (logged)
+            for i in range(n):
+                L.tau_ext[k, i] = eff.w_ext[k, i]
+                ta[i] += eff.w_ext[k, i]
         # -------------------------------------------------- plant: the integrator's substeps
         h = run.h
-        pi = pl.pi if k < pl.k_payload else pl.pi_after
         for _ in range(run.substeps):
-            _plant_step(pl, pi, run.integrator, q, v, tp, h, Qs, Vs, As, R, P, net, ws)
+            _plant_step(pl, run.integrator, q, v, ta, h, Qs, Vs, As, R, P, net, ws)
         qq = 0.0
         vv = 0.0
         for i in range(n):
