@@ -780,10 +780,13 @@ def cmd_bench(args: argparse.Namespace) -> int:
             if value is not None:
                 raise ConfigError(f"{flag} applies to the robustness benchmark: add "
                                   "--robustness")
-    robots = _names("robots", args.robots or ",".join(
-        rb.DEFAULT_ROBUSTNESS_ROBOTS if robust else DEFAULT_ROBOTS))
-    controllers = _names("controllers", args.controllers or ",".join(
-        rb.DEFAULT_ROBUSTNESS_CONTROLLERS if robust else DEFAULT_CONTROLLERS))
+    def given(value, default: str) -> str:  # what the user set, even empty, is checked
+        return default if value is None else value
+
+    robots = _names("robots", given(args.robots, ",".join(
+        rb.DEFAULT_ROBUSTNESS_ROBOTS if robust else DEFAULT_ROBOTS)))
+    controllers = _names("controllers", given(args.controllers, ",".join(
+        rb.DEFAULT_ROBUSTNESS_CONTROLLERS if robust else DEFAULT_CONTROLLERS)))
     seeds = args.seeds if args.seeds is not None else (3 if robust else 1)
     duration = args.duration if args.duration is not None else (10.0 if robust else 8.0)
     if args.velocity:
@@ -795,7 +798,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
         parse_controller(c)
     if not duration > 0:
         raise ConfigError(f"--duration {duration} must be > 0")
-    plants = tuple(x.lower() for x in _names("plants", args.plants or "pinocchio"))
+    plants = tuple(x.lower() for x in _names("plants", given(args.plants, "pinocchio")))
     tolerance = rb.TOLERANCE if args.tolerance is None else args.tolerance
     if robust:
         if any((args.lock, args.friction, args.armature, args.repair_inertia, args.path)):
@@ -811,9 +814,9 @@ def cmd_bench(args: argparse.Namespace) -> int:
                                        integrator=args.integrator or "rk4")
     else:
         rows = make_rows(robots, controllers, seeds=seeds,
-                         noise=_floats("noise", args.noise or "0,1", _nonneg),
-                         mismatch=_floats("mismatch", args.mismatch or "0.5", _positive),
-                         payload=_floats("payload", args.payload or "0", _nonneg),
+                         noise=_floats("noise", given(args.noise, "0,1"), _nonneg),
+                         mismatch=_floats("mismatch", given(args.mismatch, "0.5"), _positive),
+                         payload=_floats("payload", given(args.payload, "0"), _nonneg),
                          duration=duration, lock=_lock_option(args.lock),
                          friction=args.friction, armature=args.armature,
                          repair_inertia=args.repair_inertia, path=args.path or "auto",
