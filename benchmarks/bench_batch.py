@@ -38,6 +38,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import numpy as np
+from _mujoco_pd import ofsmc_model, pd_gains
 
 ROBOT = "panda"
 REPEAT = 3
@@ -111,43 +112,16 @@ def ofsmc_bench(params: str, seeds, duration: float) -> float:
     return len(rows) * duration / wall
 
 
-_MJ: dict = {}
-
-
-def _mj_model():
-    from ofsmc.robot import load_robot
-    from ofsmc.sim import MujocoPlant, PlantConfig
-
-    if "model" not in _MJ:
-        _MJ["model"] = MujocoPlant(load_robot(ROBOT), PlantConfig(engine="mujoco"), 1e-3).model
-    return _MJ["model"]
-
-
-def _pd_gains(model):
-    import mujoco
-
-    data = mujoco.MjData(model)
-    mujoco.mj_forward(model, data)
-    nv = model.nv
-    full = np.zeros((nv, nv))
-    try:
-        mujoco.mj_fullM(model, data, full)
-    except TypeError:  # MuJoCo ≥ 4: mj_fullM(m, dst, M)
-        mujoco.mj_fullM(model, full, data.qM)
-    m_eff = 1.0 / np.diag(np.linalg.inv(full))
-    return 100.0 * m_eff, 20.0 * m_eff
-
-
 def mujoco_closed_loop(count: int, duration: float, integrator: str) -> float:
     """``count`` MjData stepped in one Python loop, the PD law for all of them in one NumPy
     expression per sample, the torques noisy like ofsmc's runs, q logged."""
     import mujoco
 
-    model = _mj_model()
+    model = ofsmc_model(ROBOT)
     model.opt.timestep = 1e-3
     model.opt.integrator = getattr(mujoco.mjtIntegrator, f"mjINT_{integrator.upper()}")
     nv = model.nv
-    kp, kd = _pd_gains(model)
+    kp, kd = pd_gains(model)
     datas = [mujoco.MjData(model) for _ in range(count)]
     rng = np.random.default_rng(0)
     for d in datas:

@@ -57,20 +57,15 @@ def mujoco_rtf(robot: str, repeat: int = 1, integrator: str = "Euler") -> list[f
         import mujoco
     except ImportError:
         return None
-    from ofsmc.robot import load_robot
-    from ofsmc.sim import MujocoPlant, PlantConfig
+    from _mujoco_pd import ofsmc_model, pd_gains
 
-    model = MujocoPlant(load_robot(robot), PlantConfig(engine="mujoco"), 1e-3).model
+    model = ofsmc_model(robot)
     model.opt.timestep = 1e-3
     model.opt.integrator = getattr(mujoco.mjtIntegrator, f"mjINT_{integrator.upper()}")
     data = mujoco.MjData(model)
     n = round(DURATION / 1e-3)
     nv = model.nv
-    mujoco.mj_forward(model, data)
-    full = np.zeros((nv, nv))
-    mujoco.mj_fullM(model, data, full)
-    m_eff = 1.0 / np.diag(np.linalg.inv(full))  # same scaling rule as ofsmc's defaults
-    kp, kd = 100.0 * m_eff, 20.0 * m_eff
+    kp, kd = pd_gains(model)
     qd = np.zeros(nv)
     log = np.empty((n, nv))
     rtfs = []

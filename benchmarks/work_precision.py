@@ -36,6 +36,9 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _mujoco_pd import ofsmc_model, pd_gains
+
 ROBOT = "panda"
 FINE = 32  # steps per period of the reference solutions (RK4)
 OFSMC = {"rk4": (1, 2, 4), "rk2": (1, 2, 4, 8), "euler": (1, 4, 16, 64)}
@@ -67,32 +70,17 @@ def ofsmc_loop(integrator: str, substeps: int, duration: float, plant: str = "pi
     return res.signals["q"], 1e3 * res.meta["wall_time"] / duration
 
 
-_MJ: dict = {}
-
-
 def mujoco_pd_loop(integrator: str, substeps: int, duration: float):
     """(q log, wall per simulated second [ms]) of a PD law at 1 kHz on MuJoCo, ``substeps``
     ``mj_step`` of ``1 ms / substeps`` per period (the torque held)."""
     import mujoco
 
-    from ofsmc.robot import load_robot
-    from ofsmc.sim import MujocoPlant, PlantConfig
-
-    if "model" not in _MJ:
-        _MJ["model"] = MujocoPlant(load_robot(ROBOT), PlantConfig(engine="mujoco"), 1e-3).model
-    model = _MJ["model"]
+    model = ofsmc_model(ROBOT)
     model.opt.timestep = 1e-3 / substeps
     model.opt.integrator = getattr(mujoco.mjtIntegrator, f"mjINT_{integrator.upper()}")
     data = mujoco.MjData(model)
     nv = model.nv
-    mujoco.mj_forward(model, data)
-    full = np.zeros((nv, nv))
-    try:
-        mujoco.mj_fullM(model, data, full)
-    except TypeError:  # MuJoCo ≥ 4: mj_fullM(m, dst, M)
-        mujoco.mj_fullM(model, full, data.qM)
-    m_eff = 1.0 / np.diag(np.linalg.inv(full))  # the gains scaled like ofsmc's defaults
-    kp, kd = 100.0 * m_eff, 20.0 * m_eff
+    kp, kd = pd_gains(model)
     qd = np.zeros(nv)
     data.qpos[:nv] = 0.3  # a start off the set point: the loop has something to do
     mujoco.mj_forward(model, data)
