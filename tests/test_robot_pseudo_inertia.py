@@ -64,10 +64,10 @@ def test_min_eigenvalues_are_lapacks_along_a_drifting_log(kind: str) -> None:
 
 def test_jacobi_from_any_orthonormal_start_and_its_basis_stays_orthonormal() -> None:
     rng = np.random.default_rng(3)
-    A = np.empty((4, 4))
+    A, T = np.empty((4, 4)), np.empty((4, 4))
     Q = np.linalg.qr(rng.standard_normal((4, 4)))[0]
     for J in _random_symmetric(rng, 30, 0.0):
-        low = P.min_eigenvalue_jacobi(J, Q, A)
+        low = P.min_eigenvalue_jacobi(J, Q, A, T)
         assert abs(low - np.linalg.eigvalsh(J)[0]) <= 1e-14 * np.linalg.norm(J)
         np.testing.assert_allclose(Q.T @ Q, np.eye(4), atol=1e-13)
         np.testing.assert_allclose(Q.T @ J @ Q, A, atol=1e-12 * np.linalg.norm(J))

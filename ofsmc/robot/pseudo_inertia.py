@@ -158,22 +158,19 @@ def _orthonormalize(Q):
 
 
 @njit(cache=True)
-def min_eigenvalue_jacobi(J, Q, A):
+def min_eigenvalue_jacobi(J, Q, A, T):
     """The smallest eigenvalue of a symmetric 4×4 ``J`` by cyclic Jacobi rotations started
     from the basis ``Q`` (orthonormal columns; updated to J's eigenvectors, so the next,
-    nearby J of a log starts almost diagonal and needs about one sweep). ``A`` is scratch.
+    nearby J of a log starts almost diagonal and needs about one sweep). ``A``, ``T``: 4×4
+    scratch.
     Jacobi's eigenvalues are accurate to rounding relative to ‖J‖ (tested against LAPACK)."""
     _orthonormalize(Q)
-    for k in range(4):  # A = Qᵀ (J Q), J Q first into A's rows (read before overwritten)
+    for k in range(4):  # A = Qᵀ (J Q), J Q first
         for j in range(4):
             t = 0.0
             for m in range(4):
                 t += J[k, m] * Q[m, j]
-            A[k, j] = t
-    T = np.empty((4, 4))
-    for i in range(4):
-        for j in range(4):
-            T[i, j] = A[i, j]
+            T[k, j] = t
     for i in range(4):
         for j in range(i, 4):
             acc = 0.0
@@ -224,7 +221,7 @@ def min_eigenvalues(PI, out):
     from the body's previous sample (:func:`min_eigenvalue_jacobi`): a log's bodies change
     little from sample to sample."""
     nb = PI.shape[1]
-    J, A = np.empty((4, 4)), np.empty((4, 4))
+    J, A, T = np.empty((4, 4)), np.empty((4, 4)), np.empty((4, 4))
     Q = np.zeros((nb, 4, 4))
     for b in range(nb):
         for i in range(4):
@@ -232,7 +229,7 @@ def min_eigenvalues(PI, out):
     for k in range(PI.shape[0]):
         for b in range(nb):
             pseudo_inertia(PI[k, b], J)
-            out[k, b] = min_eigenvalue_jacobi(J, Q[b], A)
+            out[k, b] = min_eigenvalue_jacobi(J, Q[b], A, T)
 
 
 @njit(cache=True, nogil=True)
