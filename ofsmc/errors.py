@@ -12,6 +12,7 @@ __all__ = [
     "PlantMismatchError",
     "ReplayError",
     "ResultFileError",
+    "RobotInterfaceError",
     "RobotLoadError",
     "RobotModelError",
     "ShapeError",
@@ -60,6 +61,11 @@ class IdentificationError(OfsmcError, ValueError):
 
 class PlantMismatchError(OfsmcError, ValueError):
     """MuJoCo's reading of the URDF does not give Pinocchio's dynamics."""
+
+
+class RobotInterfaceError(OfsmcError, RuntimeError):
+    """A real robot's interface (libfranka, its network protocol) cannot be used: no
+    connection, a refused command, a robot that is not in a state to be controlled."""
 
 
 class ReplayError(OfsmcError, RuntimeError):

@@ -193,7 +193,7 @@ _NUMERIC = {
     ("joint", "origin"): {"xyz": 3, "rpy": 3},
     ("joint", "axis"): {"xyz": 3},
     ("joint", "limit"): {"lower": 1, "upper": 1, "effort": 1, "velocity": 1},
-    ("joint", "dynamics"): {"damping": 1, "friction": 1},
+    ("joint", "dynamics"): {"damping": 1, "friction": 1, "armature": 1},
     ("joint", "mimic"): {"multiplier": 1, "offset": 1},
 }
 
@@ -338,9 +338,35 @@ def _srdf_posture(src: RobotSource) -> dict[str, float]:
 
 def _build_model(src: RobotSource) -> pin.Model:
     try:
-        return pin.buildModelFromUrdf(str(src.urdf))
+        model = pin.buildModelFromUrdf(str(src.urdf))
     except Exception as err:
         raise RobotLoadError(f"{src.urdf}: Pinocchio could not build a model ({err})") from err
+    _read_armature(src, model)
+    return model
+
+
+def _read_armature(src: RobotSource, model: pin.Model) -> None:
+    """A joint's rotor inertia from ``<dynamics armature="I_a">`` [kg·m²] into
+    ``model.armature`` (Pinocchio's URDF parser reads damping and friction only; the
+    attribute is not standard URDF, but MuJoCo's and ofsmc's own :mod:`ofsmc.franka` write
+    it)."""
+    from lxml import etree
+
+    text = _read_xml(src.urdf)
+    if b"armature" not in text:
+        return
+    root = etree.fromstring(text)
+    for joint in root.iter("joint"):
+        dyn = joint.find("dynamics")
+        value = None if dyn is None else dyn.get("armature")
+        if value is None or not model.existJointName(joint.get("name")):
+            continue
+        a = float(value)
+        if a < 0:
+            raise RobotModelError(f"{src.urdf}: joint {joint.get('name')!r}: <dynamics "
+                                  f"armature=\"{value}\"> must be ≥ 0 [kg·m²]")
+        j = model.joints[model.getJointId(joint.get("name"))]
+        model.armature[j.idx_v: j.idx_v + j.nv] = a
 
 
 def _reduce(

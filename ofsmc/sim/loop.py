@@ -479,32 +479,15 @@ def _finish(prep: _Prepared, status: str, message: str, k_done: int, wall: float
         signals_out.update({name: arr[:k_done] for name, arr in extra.items()})
         for name in ("q_d", "qd_d", "qdd_d", "tau_cmd", "tau"):  # stopped before the 1st step
             signals_out.setdefault(name, np.empty((0, nv)))
-        V = lyapunov(plant_robot, controller, signals_out)
-        if V is not None:
-            signals_out["V"] = V
-        if "theta_hat" in signals_out:
-            from ofsmc.sim.consistency import consistency_signals
-
-            signals_out.update(consistency_signals(plant_robot, controller,
-                                                   signals_out["theta_hat"]))
-        tau_max = [float(x) for x in controller.limit.tau_max]  # inf: no limit
-        info = {
-            "robot": plant_robot.name,
-            "robot_source": str(plant_robot.source.urdf),
-            "robot_origin": plant_robot.source.origin,
-            "locked": plant_robot.locked,
-            "joint_names": list(plant_robot.joint_names),
-            "kinematics": plant_robot.kinematic_signature(),
-            "params": plant_robot.parameterization.kind,
-            "theta_true": plant_robot.theta.tolist(),
-            "controller": controller.name,
+        finish_signals(plant_robot, controller, signals_out)
+        info = describe_run(plant_robot, controller)
+        info.update({
             "dt": dt,
             "duration": cfg.duration,
             "substeps": cfg.substeps,
             "integrator": cfg.integrator,
             "seed": cfg.seed,
             "noise": cfg.noise.as_dict(),
-            "tau_max": tau_max,
             "wall_time": wall,
             # None when too little ran to time (an interrupt before the first samples)
             "real_time_factor": ((max(k_done - 1, 0) * dt) / wall
@@ -512,13 +495,42 @@ def _finish(prep: _Prepared, status: str, message: str, k_done: int, wall: float
             "path": path,
             "plant": prep.plant.describe(),
             "actuation": prep.actuation.describe(),
-            "versions": _versions(),
-        }
+        })
         info.update(meta or {})
         t_end = float(k_done * dt)
         result = Result(signals=signals_out, meta=info, status=status, t_end=t_end,
                         message=message)
     return result
+
+
+def finish_signals(plant_robot, controller: Controller, signals: dict) -> None:
+    """Add to a run's logged ``signals`` what is computed from them: the Lyapunov function
+    ``V`` and, for an adapting law, θ̂'s physical consistency (its pseudo-inertias)."""
+    V = lyapunov(plant_robot, controller, signals)
+    if V is not None:
+        signals["V"] = V
+    if "theta_hat" in signals:
+        from ofsmc.sim.consistency import consistency_signals
+
+        signals.update(consistency_signals(plant_robot, controller, signals["theta_hat"]))
+
+
+def describe_run(plant_robot, controller: Controller) -> dict[str, Any]:
+    """The metadata every result file carries about its robot and controller (what replay,
+    identification and the metrics read back)."""
+    return {
+        "robot": plant_robot.name,
+        "robot_source": str(plant_robot.source.urdf),
+        "robot_origin": plant_robot.source.origin,
+        "locked": plant_robot.locked,
+        "joint_names": list(plant_robot.joint_names),
+        "kinematics": plant_robot.kinematic_signature(),
+        "params": plant_robot.parameterization.kind,
+        "theta_true": plant_robot.theta.tolist(),
+        "controller": controller.name,
+        "tau_max": [float(x) for x in controller.limit.tau_max],  # inf: no limit
+        "versions": _versions(),
+    }
 
 
 PATHS = ("auto", "pinocchio", "compiled")

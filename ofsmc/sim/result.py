@@ -31,7 +31,9 @@ __all__ = ["FORMAT", "FORMAT_VERSION", "Result", "load_result"]
 
 FORMAT = "ofsmc-result"
 FORMAT_VERSION = 1
-STATUSES = ("ok", "diverged", "interrupted")
+#: ``error`` and ``stopped`` end runs on a real robot (:mod:`ofsmc.franka`): the robot or its
+#: connection failed, or ofsmc's own safety check stopped the motion
+STATUSES = ("ok", "diverged", "interrupted", "error", "stopped")
 #: signals with one column per joint
 JOINT_SIGNALS = ("q", "v", "q_d", "qd_d", "qdd_d", "q_meas", "tau_cmd", "tau", "tau_applied",
                  "q_hat", "v_hat", "S")
@@ -44,7 +46,8 @@ class Result:
     Attributes:
         signals: name → array, first axis time.
         meta: JSON-serializable metadata (robot, controller, gains, noise, seed, versions...).
-        status: ``ok``, ``diverged`` or ``interrupted``.
+        status: ``ok``, ``diverged`` or ``interrupted``; on a real robot also ``error`` (the
+            robot or its connection stopped the run) and ``stopped`` (ofsmc's safety check did).
         t_end: time of the last logged sample [s].
     """
 
