@@ -20,12 +20,7 @@ def _add_model_options(p: argparse.ArgumentParser, *, bench: bool = False) -> No
                    help="joints to lock, comma-separated: NAME (SRDF posture or 0) or NAME=POS "
                    "[rad or m]; 'none' locks nothing (default: the robot's, e.g. Panda's "
                    "fingers)")
-    p.add_argument("--friction", action="store_true",
-                   help="add each joint's viscous and Coulomb friction to θ (plant applies it)")
-    p.add_argument("--armature", action="store_true", help="add each joint's armature to θ")
-    p.add_argument("--repair-inertia", action="store_true",
-                   help="move non-physical body inertias to the nearest physical ones (each "
-                   "change is reported) instead of refusing the URDF")
+    _add_theta_options(p)
     p.add_argument("--plant" if not bench else "--plants", metavar="ENGINE" if not bench
                    else "E1,E2", help="the engine integrating the plant: pinocchio (default) "
                    "or mujoco (pip install 'ofsmc[mujoco]'; effects with --set "
@@ -41,6 +36,50 @@ def _add_model_options(p: argparse.ArgumentParser, *, bench: bool = False) -> No
                    "~1e-3 rad at 1 ms)")
 
 
+def _add_law_options(p: argparse.ArgumentParser) -> None:
+    """The options that choose the controller, its reference and its settings (``run`` and
+    ``franka``: one way of building them)."""
+    from ofsmc.control.registry import ADAPTATION_LAWS, CONTROLLERS
+
+    p.add_argument("--controller", help=f"one of {', '.join(CONTROLLERS)} (default aofbsmc)")
+    p.add_argument("--velocity", help="velocity of smc/asmc/ct: true, difference, levant, linear")
+    p.add_argument("--params", help="parameterization: full, masses, payload, base")
+    p.add_argument("--duration", type=float, help="[s]")
+    p.add_argument("--adaptation", choices=ADAPTATION_LAWS,
+                   help="adaptation law of asmc/aofbsmc: gradient with the box projection (17), "
+                   "log-det (every body stays physically consistent; params full, payload, "
+                   "masses), or either with the prediction error of the filtered torque model "
+                   "(composite, composite-log-det)")
+    p.add_argument("--reference", choices=("square", "sine", "minjerk", "exciting",
+                                           "excitation"),
+                   help="reference kind (exciting: a sum of sines per joint, persistently "
+                   "exciting; excitation: the Fourier series optimized for identification)")
+    p.add_argument("--theta-hat", metavar="PARAMS.json",
+                   help="start the controller's estimate from identified parameters "
+                   "(ofsmc identify --out)")
+    p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                   help="override any scenario field by dotted path, e.g. "
+                   "controller.observer.epsilon=0.05 (repeatable)")
+
+
+def _add_theta_options(p: argparse.ArgumentParser) -> None:
+    """The options that choose what θ holds (run, bench, franka)."""
+    p.add_argument("--friction", action="store_true",
+                   help="add each joint's viscous and Coulomb friction to θ (a simulated plant "
+                   "applies it)")
+    p.add_argument("--armature", action="store_true", help="add each joint's armature to θ")
+    p.add_argument("--repair-inertia", action="store_true",
+                   help="move non-physical body inertias to the nearest physical ones (each "
+                   "change is reported) instead of refusing the URDF")
+
+
+def _add_output_options(p: argparse.ArgumentParser, default: str) -> None:
+    p.add_argument("--out", help=f"result file (.npz; default {default})")
+    p.add_argument("--plot", nargs="?", const="", default=None, metavar="PNG",
+                   help="also write a PNG of tracking, error and torque (default: beside --out)")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+
+
 def _lock_option(text: str | None) -> tuple[str, ...] | None:
     if text is None:
         return None
@@ -50,7 +89,7 @@ def _lock_option(text: str | None) -> tuple[str, ...] | None:
 
 
 def get_argument_parser() -> argparse.ArgumentParser:
-    from ofsmc.control.registry import ADAPTATION_LAWS, CONTROLLERS
+    from ofsmc.control.registry import ADAPTATION_LAWS
 
     parser = argparse.ArgumentParser(
         prog="ofsmc",
@@ -74,10 +113,7 @@ def get_argument_parser() -> argparse.ArgumentParser:
     p.add_argument("--scenario", help="a named scenario (see --list); other options override it")
     p.add_argument("--list", action="store_true", help="list the named scenarios and exit")
     p.add_argument("--robot", help="robot name or URDF path (default two_link_planar)")
-    p.add_argument("--controller", help=f"one of {', '.join(CONTROLLERS)} (default aofbsmc)")
-    p.add_argument("--velocity", help="velocity of smc/asmc/ct: true, difference, levant, linear")
-    p.add_argument("--params", help="parameterization: full, masses, payload, base")
-    p.add_argument("--duration", type=float, help="[s]")
+    _add_law_options(p)
     p.add_argument("--dt", type=float, help="control period [s]")
     p.add_argument("--substeps", type=int, help="integrator steps per control period")
     p.add_argument("--noise", help="'paper' (σ_q = 1e-3 rad, σ_τ = 0.5 N·m), 'none', or "
@@ -85,27 +121,45 @@ def get_argument_parser() -> argparse.ArgumentParser:
     p.add_argument("--counts-per-rev", type=int, help="encoder quantization")
     p.add_argument("--delay", type=int, help="measurement delay [samples]")
     p.add_argument("--seed", type=int, help="noise seed")
-    p.add_argument("--adaptation", choices=ADAPTATION_LAWS,
-                   help="adaptation law of asmc/aofbsmc: gradient with the box projection (17), "
-                   "log-det (every body stays physically consistent; params full, payload, "
-                   "masses), or either with the prediction error of the filtered torque model "
-                   "(composite, composite-log-det)")
-    p.add_argument("--reference", choices=("square", "sine", "minjerk", "exciting",
-                                           "excitation"),
-                   help="reference kind (exciting: a sum of sines per joint, persistently "
-                   "exciting; excitation: the Fourier series optimized for identification)")
-    p.add_argument("--theta-hat", metavar="PARAMS.json",
-                   help="start the controller's estimate from identified parameters "
-                   "(ofsmc identify --out)")
-    p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
-                   help="override any scenario field by dotted path, e.g. "
-                   "controller.observer.epsilon=0.05 (repeatable)")
-    p.add_argument("--out", help="result file (.npz; default out/<scenario>.npz)")
-    p.add_argument("--plot", nargs="?", const="", default=None, metavar="PNG",
-                   help="also write a PNG of tracking, error and torque (default: beside --out)")
-    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    _add_output_options(p, "out/<scenario>.npz")
     _add_model_options(p)
     p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("franka", help="run a controller as the 1 kHz torque loop of a Franka "
+                       "arm (libfranka; pip install 'ofsmc[franka]'), or dry-run it")
+    p.add_argument("--host", help="the robot's IP address (or franky-sim's, e.g. 127.0.0.1): "
+                   "its URDF, load and pose are read from it")
+    p.add_argument("--urdf", metavar="FILE", help="the robot's URDF instead of the one it "
+                   "serves (with --dry-run and no --host: the model to simulate)")
+    p.add_argument("--dry-run", action="store_true",
+                   help="run the same loop against ofsmc's own simulator of the robot's model "
+                   "(the robot, if --host is given, is read but never moved); --set plant.* "
+                   "adds joint effects")
+    p.add_argument("--realtime", choices=("auto", "enforce", "ignore"), default="auto",
+                   help="libfranka's real-time requirement: enforce (a real-time kernel), "
+                   "ignore, or auto (default: ignore on a loopback address, i.e. a simulator; "
+                   "else enforce)")
+    p.add_argument("--rotor-inertia", action="store_true",
+                   help="add each joint's reflected rotor inertia (the URDF's motor_inertia × "
+                   "gear_ratio²) to the model as armature (franky-sim simulates rotors; the "
+                   "real robot's joint torque control hides most of theirs)")
+    p.add_argument("--cutoff", metavar="HZ", default="100",
+                   help="libfranka's low-pass on the torque command [Hz], or 'none' "
+                   "(default 100, libfranka's)")
+    p.add_argument("--no-rate-limit", action="store_true",
+                   help="send the torque without libfranka's 1000 N·m/s rate limit")
+    p.add_argument("--start-velocity", type=float, metavar="RAD_S",
+                   help="peak joint velocity of the move to the start pose [rad/s] "
+                   "(default 0.3)")
+    p.add_argument("--max-error", type=float, metavar="RAD",
+                   help="stop the robot when a joint is this far from its reference [rad] "
+                   "(default 0.3)")
+    _add_law_options(p)
+    _add_theta_options(p)
+    _add_output_options(p, "out/franka-<controller>.npz")
+    p.set_defaults(func=cmd_franka, scenario=None, robot=None, dt=None, substeps=None,
+                   noise=None, counts_per_rev=None, delay=None, seed=None, lock=None,
+                   plant=None, path=None, integrator=None)
 
     p = sub.add_parser("paper", help="reproduce the paper: Figs 1–11, claims.json, claims.md")
     p.add_argument("--out", default="out/paper", help="output folder (default out/paper)")
@@ -495,6 +549,110 @@ def cmd_run(args: argparse.Namespace) -> int:
 
         print(f"ofsmc: interrupted at t = {result.t_end:.3f} s; the partial run is saved in "
               f"{path} (status interrupted)", file=sys.stderr)
+        return exit_code()
+    return 0 if result.status == "ok" else 1
+
+
+def _franka_config(args: argparse.Namespace):
+    """The :class:`~ofsmc.franka.FrankaConfig` the ``franka`` options describe."""
+    from ofsmc.franka import FrankaConfig
+
+    text = str(args.cutoff).strip().lower()
+    try:
+        cutoff = None if text == "none" else float(text)
+    except ValueError:
+        raise ConfigError(f"--cutoff {args.cutoff!r}: expected a frequency [Hz] below 1000 or "
+                          "'none'") from None
+    given = {"cutoff_frequency": cutoff, "rate_limit": not args.no_rate_limit}
+    for name in ("start_velocity", "max_error"):
+        if getattr(args, name) is not None:
+            given[name] = getattr(args, name)
+    try:
+        return FrankaConfig(**given)
+    except ConfigError as err:
+        flag = {"cutoff_frequency": "--cutoff", "start_velocity": "--start-velocity",
+                "max_error": "--max-error"}
+        name = str(err).split("=")[0]
+        raise ConfigError(f"{flag.get(name, name)}: {err}") from None
+
+
+def cmd_franka(args: argparse.Namespace) -> int:
+    """``ofsmc franka``: a controller as the robot's torque loop (or its dry run)."""
+    from pathlib import Path
+
+    from ofsmc._files import check_writable
+    from ofsmc._signals import deferred_interrupts
+    from ofsmc.franka import connect, run_franka, with_robot_reference
+
+    config = _franka_config(args)
+    out = Path(args.out) if args.out else Path("out") / (
+        f"franka-{args.controller or 'aofbsmc'}{'-dry-run' if args.dry_run else ''}.npz")
+    if out.suffix != ".npz" and not out.is_dir():
+        out = out.with_name(out.name + ".npz")
+    check_writable(out, what="--out")
+    plot_target = None
+    if args.plot is not None:
+        plot_target = Path(args.plot) if args.plot else out.with_suffix(".png")
+        check_writable(plot_target, what="--plot")
+    robot, model = connect(args.host, urdf=args.urdf, dry_run=args.dry_run,
+                           realtime=args.realtime, rotor=args.rotor_inertia)
+    try:
+        args.robot = str(model.urdf)
+        scn = with_robot_reference(_scenario_from_args(args), robot.read().q)
+        progress = (lambda *_: _TICKER.stop()) if args.json else ProgressBar(
+            f"franka {'dry run' if args.dry_run else args.host}", unit="s",
+            scale=scn.sim.duration / max(1, scn.sim.samples))
+        result = run_franka(scn, robot, model, config, progress=progress)
+    finally:
+        robot.close()
+    with deferred_interrupts("saving the result"):
+        path = result.save(out)
+        metrics = result.metrics()
+        plot_path = None
+        if plot_target is not None and result.signals["t"].size > 1:
+            from ofsmc.viz import plot_run
+
+            plot_path = plot_run(result, plot_target)
+    timing = result.meta["franka"]["timing"]
+    if args.json:
+        from ofsmc._json import json_safe
+
+        payload = dict(metrics)
+        payload.update({"status": result.status, "message": result.message,
+                        "samples": int(result.signals["t"].size), "t_end": result.t_end,
+                        "robot": result.meta.get("robot"), "host": args.host,
+                        "dry_run": bool(args.dry_run), "controller": result.meta.get("controller"),
+                        "scenario": scn.name, "out": str(path),
+                        "plot": None if plot_path is None else str(plot_path),
+                        "timing": timing, "model": result.meta["franka"]["model"],
+                        "plant": result.meta.get("plant")})
+        print(json.dumps(json_safe(payload)))
+    else:
+        meta = result.meta
+        where = "dry run (ofsmc's simulator)" if args.dry_run else f"robot at {args.host}"
+        print(f"{scn.name}: {meta.get('robot')} · {meta.get('controller')} · {where} · "
+              f"{result.signals['t'].size} samples of {scn.sim.samples} · status "
+              f"{result.status}" + (f" at t = {result.t_end:.3f} s" if result.status != "ok"
+                                    else ""))
+        if result.message:
+            print(f"  {result.message}")
+        _print_joint_metrics(result, metrics)
+
+        def us(key: str) -> str:
+            value = timing.get(key)
+            return "—" if value is None else f"{value:.0f}"
+
+        rate = timing["success_rate_min"]
+        print(f"  cycle: state → command p50 {us('compute_p50_us')} µs, p99 "
+              f"{us('compute_p99_us')} µs, max {us('compute_max_us')} µs of "
+              f"{timing['budget_us']:.0f} µs; {timing['missed_cycles']} missed cycles; command "
+              f"success rate ≥ {'—' if rate is None else f'{rate:.3g}'}")
+        print(f"result: {path}" + (f"   plot: {plot_path}" if plot_path else ""))
+    if result.status == "interrupted":
+        from ofsmc._signals import exit_code
+
+        print(f"ofsmc: interrupted at t = {result.t_end:.3f} s; the robot was stopped and the "
+              f"log is saved in {path}", file=sys.stderr)
         return exit_code()
     return 0 if result.status == "ok" else 1
 
@@ -938,7 +1096,13 @@ def _print_metrics(scn, result, m: dict) -> None:
         print(f"  {result.message}")
     for w in meta.get("design", {}).get("warnings", []):
         print(f"  design warning: {w}")
-    names = meta.get("joint_names", [])
+    _print_joint_metrics(result, m)
+    _print_run_trailer(meta)
+
+
+def _print_joint_metrics(result, m: dict) -> None:
+    """The per-joint table of a run's metrics."""
+    names = result.meta.get("joint_names", [])
     rows = [("rms e1 [rad]", "rms_error", "{:.4g}"), ("max e1 [rad]", "max_error", "{:.4g}"),
             (f"rms e1 after {m['transient']:g} s", "rms_error_after", "{:.4g}"),
             ("rms τ [N·m]", "rms_torque", "{:.4g}"), ("max τ [N·m]", "max_torque", "{:.4g}"),
@@ -950,6 +1114,9 @@ def _print_metrics(scn, result, m: dict) -> None:
     print("  " + " " * 22 + "".join(f"{str(n)[:width]:>{width + 1}}" for n in names))
     for label, key, fmt in rows:
         print(f"  {label:22s}" + "".join(f"{fmt.format(x):>{width + 1}}" for x in m[key]))
+
+
+def _print_run_trailer(meta: dict) -> None:
     path = {"compiled": "fused compiled loop", "pinocchio": "Pinocchio path",
             "step": "the controller's compiled step each sample"}.get(meta.get("path"), "?")
     plant = meta.get("plant") or {}

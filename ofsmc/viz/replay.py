@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import itertools
 import logging
+import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -179,14 +180,18 @@ def _build_scene(viewer, results: Sequence, *, ghost: bool, spacing: float | Non
             _label(viewer, f"{root}/label", f"{i + 1}: {_run_title(res, robot)}",
                    _reach(robot))
         empty = pin.GeometryModel()
-        viz = MeshcatVisualizer(robot.model, empty, robot.visual_model)
+        visual = robot.visual_model
+        if not visual.ngeoms:  # a URDF without meshes (a robot's served model): links drawn
+            visual = stick_figure(robot)
+            log.info("%s has no visual meshes: drawn as a stick figure", robot.name)
+        viz = MeshcatVisualizer(robot.model, empty, visual)
         viz.initViewer(viewer=viewer)
         viz.loadViewerModel(rootNodeName=f"{root}/robot")
         shadow = None
         if ghost:
             # the collision shapes where the URDF has them: lighter meshes, same silhouette
             shapes = robot.collision_model
-            shapes = shapes if shapes.ngeoms else robot.visual_model
+            shapes = shapes if shapes.ngeoms else visual
             shadow = MeshcatVisualizer(robot.model, empty, shapes.copy())
             shadow.initViewer(viewer=viewer)
             shadow.loadViewerModel(rootNodeName=f"{root}/ghost", visual_color=GHOST_COLOR)
@@ -201,6 +206,44 @@ def _build_scene(viewer, results: Sequence, *, ghost: bool, spacing: float | Non
                         mg.LineBasicMaterial(color=color, linewidth=2)))
         drawn.append(_Drawn(robot, viz, shadow, root))
     return drawn
+
+
+STICK_COLOR = np.array([0.85, 0.85, 0.88, 1.0])
+
+
+def stick_figure(robot, radius: float | None = None):
+    """A ``GeometryModel`` drawing the arm as capsules from each joint to the next (and from
+    the last joint to the end-effector frame), for a URDF without visual meshes. ``radius``
+    [m] defaults to 3 % of the arm's reach."""
+    import pinocchio as pin
+
+    try:
+        import coal as fcl
+    except ImportError:  # Pinocchio before 3.4
+        import hppfcl as fcl
+
+    model = robot.model
+    r = 0.03 * _reach(robot) if radius is None else float(radius)
+    geom = pin.GeometryModel()
+    segments = [(model.parents[j], model.jointPlacements[j].translation, f"link{j}")
+                for j in range(1, model.njoints)]
+    ee = model.frames[model.getFrameId(robot.end_effector_frame())]
+    segments.append((ee.parentJoint, ee.placement.translation, "end_effector"))
+    for parent, p, name in segments:
+        length = float(np.linalg.norm(p))
+        if length < 1e-6:
+            continue
+        z = p / length
+        axis = np.cross([0.0, 0.0, 1.0], z)
+        angle = math.atan2(float(np.linalg.norm(axis)), float(z[2]))
+        rot = (pin.AngleAxis(angle, axis / np.linalg.norm(axis)).matrix()
+               if np.linalg.norm(axis) > 1e-9 else (np.eye(3) if z[2] > 0 else
+                                                    np.diag([1.0, -1.0, -1.0])))
+        obj = pin.GeometryObject(f"stick_{name}", int(parent), pin.SE3(rot, 0.5 * p),
+                                 fcl.Capsule(r, 0.5 * length))
+        obj.meshColor = STICK_COLOR
+        geom.addGeometryObject(obj)
+    return geom
 
 
 #: vertical field of view of meshcat's default camera [deg]
