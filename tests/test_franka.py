@@ -10,17 +10,12 @@ from __future__ import annotations
 import importlib.util
 import json
 import math
-import os
-import shutil
-import signal
-import subprocess
-import sys
-import threading
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import assert_one_line_error, cli
 
 from ofsmc.errors import ConfigError, RobotInterfaceError, RobotLoadError, RobotModelError
 from ofsmc.franka import (
@@ -36,21 +31,17 @@ from ofsmc.franka import (
     franka_scenario,
     run_franka,
 )
+from ofsmc.franka.franky import franky_sim, franky_sim_command
 from ofsmc.franka.model import rotor_inertia_urdf
 from ofsmc.scenarios import override
 from ofsmc.sim import load_result
 
-from conftest import assert_one_line_error, cli
-
 ROOT = Path(__file__).resolve().parents[1]
 TWO_LINK = ROOT / "models" / "urdf" / "two_link_planar.urdf"
 
-#: franky-sim's command: on PATH, or beside this Python (a venv not activated)
-FRANKY_SIM = shutil.which("franky-sim") or next(
-    (str(p) for p in [Path(sys.executable).parent / "franky-sim"] if p.is_file()), None)
 HAVE_FRANKA = (importlib.util.find_spec("pylibfranka") is not None
                and importlib.util.find_spec("franky_sim") is not None
-               and FRANKY_SIM is not None)
+               and franky_sim_command() is not None)
 needs_franky_sim = pytest.mark.skipif(
     not HAVE_FRANKA, reason="pylibfranka and franky-sim are not installed (pip install "
     "'ofsmc[franka]' franky-sim; .ci/run installs them)")
@@ -151,7 +142,7 @@ def _with_dynamics(attributes: str) -> str:
 
 def test_rotor_inertia_is_motor_inertia_times_the_gear_ratio_squared(tmp_path) -> None:
     text = _with_dynamics('motor_inertia="4e-5" gear_ratio="120"')
-    rotor, values = rotor_inertia_urdf(text)
+    _, values = rotor_inertia_urdf(text)
     assert list(values.values()) == [pytest.approx(4e-5 * 120 ** 2)]
     with_rotor = franka_model(text, EndEffector(), "t", folder=tmp_path, rotor=True)
     rigid = franka_model(text, EndEffector(), "t", folder=tmp_path)
@@ -188,8 +179,8 @@ def test_the_config_refuses_values_by_name() -> None:
 def two_link_franka(tmp_path_factory):
     """The two-link as a 'robot' ofsmc's simulator drives (the loop is the same for any
     arm; the Franka's 7 joints come in the franky-sim tests)."""
-    robot, model = connect(urdf=TWO_LINK, dry_run=True,
-                           folder=tmp_path_factory.mktemp("franka-model"))
+    _, model = connect(urdf=TWO_LINK, dry_run=True,
+                       folder=tmp_path_factory.mktemp("franka-model"))
     return model
 
 
@@ -384,48 +375,12 @@ def test_the_cli_dry_run_writes_a_result_that_replays_and_identifies(
 
 # ------------------------------------------------------------- against franky-sim
 
-def _start_franky_sim(log_path: Path) -> tuple[subprocess.Popen, str]:
-    """franky-sim in its own process; its address once it says it is listening (an event,
-    not a sleep)."""
-    env = dict(os.environ, PYTHONUNBUFFERED="1", OPENBLAS_NUM_THREADS="1")
-    proc = subprocess.Popen([FRANKY_SIM, "-s", "mujoco"],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            env=env)
-    lines: list[str] = []
-    found: list[str] = []
-    ready = threading.Event()
-
-    def read() -> None:
-        for line in proc.stdout:
-            lines.append(line)
-            if "Connect to the server using" in line and not found:
-                found.append(line.split("'")[1])
-                ready.set()
-        ready.set()
-
-    threading.Thread(target=read, daemon=True).start()
-    if not ready.wait(120) or not found:
-        proc.kill()
-        raise RuntimeError("franky-sim did not start:\n" + "".join(lines))
-    log_path.write_text("".join(lines))
-    return proc, found[0]
-
-
-def _stop(proc: subprocess.Popen) -> None:
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-
-
 @pytest.fixture(scope="module")
 def franky(tmp_path_factory):
-    proc, host = _start_franky_sim(tmp_path_factory.mktemp("franky") / "server.log")
-    yield host
-    _stop(proc)
+    if not HAVE_FRANKA:
+        pytest.skip("pylibfranka and franky-sim are not installed")
+    with franky_sim(log=tmp_path_factory.mktemp("franky") / "server.log") as (host, _):
+        yield host
 
 
 @needs_franky_sim
@@ -489,8 +444,7 @@ def test_aofbsmc_on_franky_sim_tracks_and_its_dry_run_agrees(franky, capsys,
 
 @needs_franky_sim
 def test_the_server_killed_mid_run_ends_in_an_error_with_the_log_saved(tmp_path: Path) -> None:
-    proc, host = _start_franky_sim(tmp_path / "server.log")
-    try:
+    with franky_sim(log=tmp_path / "server.log") as (host, proc):
         robot, model = connect(host, folder=tmp_path)
         scn = franka_scenario(model, robot.read().q, duration=5.0)
         killed = []
@@ -503,8 +457,6 @@ def test_the_server_killed_mid_run_ends_in_an_error_with_the_log_saved(tmp_path:
         t0 = time.perf_counter()
         res = run_franka(scn, robot, model, progress=progress)
         robot.close()
-    finally:
-        _stop(proc)
     assert killed and res.status == "error", res.message
     assert "NetworkException" in res.message
     assert 1000 <= res.signals["t"].size < 5000

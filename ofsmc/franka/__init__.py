@@ -25,6 +25,7 @@ from ofsmc.franka.backends import (
     SimulatedFranka,
     is_loopback,
 )
+from ofsmc.franka.franky import franky_sim, franky_sim_command
 from ofsmc.franka.loop import (
     CYCLE,
     FRANKA_SETTINGS,
@@ -42,7 +43,8 @@ __all__ = ["CYCLE", "DEFAULT_AMPLITUDE", "FRANKA_SETTINGS", "REALTIME", "EndEffe
            "FrankaConfig", "FrankaModel", "FrankaState", "LibfrankaRobot", "SimulatedFranka",
            "StartMotion", "TorqueShaper", "check_reference", "connect", "cycle_statistics",
            "end_effector_urdf", "fetch_robot_urdf", "franka_model", "franka_scenario",
-           "is_loopback", "run_franka"]
+           "franky_sim", "franky_sim_command", "is_loopback", "run_franka",
+           "with_robot_reference"]
 
 #: [rad] the default reference's amplitude on a robot (a simulation's per-robot default is
 #: up to 0.5 rad on every joint at once: too much for a first run on hardware)
