@@ -464,3 +464,16 @@ def test_the_server_killed_mid_run_ends_in_an_error_with_the_log_saved(tmp_path:
     saved = load_result(res.save(tmp_path / "killed.npz"))
     assert saved.status == "error" and saved.message == res.message
     assert saved.signals["q"].shape[0] == res.signals["t"].size
+
+
+@needs_franky_sim
+def test_the_docs_python_example_runs(franky, tmp_path: Path, monkeypatch, capsys) -> None:
+    import re
+
+    text = (ROOT / "docs" / "franka.md").read_text()
+    (code,) = re.findall(r"```python\n(.*?)```", text, re.S)
+    monkeypatch.chdir(tmp_path)
+    exec(compile(code.replace('"127.0.0.1"', repr(franky)), "docs/franka.md", "exec"), {})
+    out = capsys.readouterr().out
+    assert out.startswith("ok ") and "compute_p50_us" in out
+    assert load_result(tmp_path / "f.npz").status == "ok"
