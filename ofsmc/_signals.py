@@ -33,6 +33,8 @@ def _in_main_thread() -> bool:
 #: double tap, whose second signal can land between two shielded blocks
 SETTLE = 2.0
 _raised_at: list[float] = []
+#: non-empty inside :func:`terminate_as_interrupt` (a command, not ofsmc as a library)
+_commanding: list[bool] = []
 
 
 def _raise_interrupt(signum, frame) -> None:
@@ -87,6 +89,7 @@ def terminate_as_interrupt() -> Iterator[None]:
         return
     _last.clear()
     _raised_at.clear()
+    _commanding.append(True)
     old_term = signal.signal(signal.SIGTERM, _raise_interrupt)
     old_int = signal.signal(signal.SIGINT, _note_sigint)
     try:
@@ -94,13 +97,16 @@ def terminate_as_interrupt() -> Iterator[None]:
     finally:
         signal.signal(signal.SIGTERM, old_term)
         signal.signal(signal.SIGINT, old_int)
+        _commanding.pop()
         _raised_at.clear()  # raise_if_interrupted answers for this command only
 
 
 @contextmanager
 def deferred_interrupts(what: str = "saving what was computed") -> Iterator[list[int]]:
     """Inside, SIGINT and SIGTERM are recorded (and a line says so), not raised: the block runs to
-    its end. The caller reads the list it gets to learn whether one came."""
+    its end. The caller reads the list it gets to learn whether one came; inside a command
+    (:func:`terminate_as_interrupt`) the signal is also kept for the next
+    :func:`raise_if_interrupted`, so that it stops the work that follows."""
     received: list[int] = []
     if not _in_main_thread():
         yield received
@@ -109,6 +115,8 @@ def deferred_interrupts(what: str = "saving what was computed") -> Iterator[list
     def hold(signum, frame) -> None:
         received.append(signum)
         _last.append(signum)
+        if _commanding and not _raised_at:  # deferred, not dropped: the command's next
+            _raised_at.append(time.monotonic())  # checkpoint raises it, its exit code says so
         if len(received) == 1:
             log.warning("%s received: %s first, then stopping", signal.Signals(signum).name, what)
 

@@ -161,6 +161,12 @@ def get_argument_parser() -> argparse.ArgumentParser:
                    noise=None, counts_per_rev=None, delay=None, seed=None, lock=None,
                    plant=None, path=None, integrator=None)
 
+    p = sub.add_parser("table", help="the benchmark's table of result files (any run: ofsmc "
+                       "run, franka, bench)")
+    p.add_argument("files", nargs="+", metavar="FILE")
+    p.add_argument("--json", action="store_true", help="one JSON object per file, a list")
+    p.set_defaults(func=cmd_table)
+
     p = sub.add_parser("paper", help="reproduce the paper: Figs 1–11, claims.json, claims.md")
     p.add_argument("--out", default="out/paper", help="output folder (default out/paper)")
     p.add_argument("--duration", type=float, help="shorten every run [s] (default: 20 s)")
@@ -501,29 +507,12 @@ def cmd_run(args: argparse.Namespace) -> int:
         for name, text in list_scenarios().items():
             print(f"{name:18s} {text}")
         return 0
-    from ofsmc._files import check_writable
-    from ofsmc._signals import deferred_interrupts
-
     scn = _scenario_from_args(args)
-    out = Path(args.out) if args.out else Path("out") / f"{Path(scn.name).name}.npz"
-    if out.suffix != ".npz" and not out.is_dir():
-        out = out.with_name(out.name + ".npz")
-    check_writable(out, what="--out")
-    plot_target = None
-    if args.plot is not None:
-        plot_target = Path(args.plot) if args.plot else out.with_suffix(".png")
-        check_writable(plot_target, what="--plot")
+    out, plot_target = _output_targets(args, Path("out") / f"{Path(scn.name).name}.npz")
     progress = None if args.json else ProgressBar(
         scn.name, unit="s", scale=scn.sim.duration / max(1, scn.sim.samples))
     result = run_scenario(scn, progress=progress)
-    with deferred_interrupts("saving the result"):
-        path = result.save(out)
-        metrics = result.metrics()
-        plot_path = None
-        if plot_target is not None:
-            from ofsmc.viz import plot_run
-
-            plot_path = plot_run(result, plot_target)
+    path, metrics, plot_path = _save_outputs(result, out, plot_target)
     if args.json:
         payload = dict(metrics)
         entry = scn.controller.entry
@@ -544,11 +533,49 @@ def cmd_run(args: argparse.Namespace) -> int:
     else:
         _print_metrics(scn, result, metrics)
         print(f"result: {path}" + (f"   plot: {plot_path}" if plot_path else ""))
+    return _exit_code(result, f"the partial run is saved in {path} (status interrupted)")
+
+
+def _output_targets(args: argparse.Namespace, default):
+    """``(result file, plot file or None)`` of ``--out`` / ``--plot``, both checked writable
+    before any work starts."""
+    from pathlib import Path
+
+    from ofsmc._files import check_writable
+
+    out = Path(args.out) if args.out else default
+    if out.suffix != ".npz" and not out.is_dir():
+        out = out.with_name(out.name + ".npz")
+    check_writable(out, what="--out")
+    plot_target = None
+    if args.plot is not None:
+        plot_target = Path(args.plot) if args.plot else out.with_suffix(".png")
+        check_writable(plot_target, what="--plot")
+    return out, plot_target
+
+
+def _save_outputs(result, out, plot_target):
+    """Save the result (and its plot), shielded from a second interrupt: ``(path, metrics,
+    plot path or None)``."""
+    from ofsmc._signals import deferred_interrupts
+
+    with deferred_interrupts("saving the result"):
+        path = result.save(out)
+        metrics = result.metrics()
+        plot_path = None
+        if plot_target is not None and result.signals["t"].size > 1:
+            from ofsmc.viz import plot_run
+
+            plot_path = plot_run(result, plot_target)
+    return path, metrics, plot_path
+
+
+def _exit_code(result, saved: str) -> int:
+    """0 for a run that ended ``ok``, 128 + the signal for an interrupted one, else 1."""
     if result.status == "interrupted":
         from ofsmc._signals import exit_code
 
-        print(f"ofsmc: interrupted at t = {result.t_end:.3f} s; the partial run is saved in "
-              f"{path} (status interrupted)", file=sys.stderr)
+        print(f"ofsmc: interrupted at t = {result.t_end:.3f} s; {saved}", file=sys.stderr)
         return exit_code()
     return 0 if result.status == "ok" else 1
 
@@ -580,20 +607,11 @@ def cmd_franka(args: argparse.Namespace) -> int:
     """``ofsmc franka``: a controller as the robot's torque loop (or its dry run)."""
     from pathlib import Path
 
-    from ofsmc._files import check_writable
-    from ofsmc._signals import deferred_interrupts
     from ofsmc.franka import connect, run_franka, with_robot_reference
 
     config = _franka_config(args)
-    out = Path(args.out) if args.out else Path("out") / (
-        f"franka-{args.controller or 'aofbsmc'}{'-dry-run' if args.dry_run else ''}.npz")
-    if out.suffix != ".npz" and not out.is_dir():
-        out = out.with_name(out.name + ".npz")
-    check_writable(out, what="--out")
-    plot_target = None
-    if args.plot is not None:
-        plot_target = Path(args.plot) if args.plot else out.with_suffix(".png")
-        check_writable(plot_target, what="--plot")
+    out, plot_target = _output_targets(args, Path("out") / (
+        f"franka-{args.controller or 'aofbsmc'}{'-dry-run' if args.dry_run else ''}.npz"))
     robot, model = connect(args.host, urdf=args.urdf, dry_run=args.dry_run,
                            realtime=args.realtime, rotor=args.rotor_inertia)
     try:
@@ -605,14 +623,7 @@ def cmd_franka(args: argparse.Namespace) -> int:
         result = run_franka(scn, robot, model, config, progress=progress)
     finally:
         robot.close()
-    with deferred_interrupts("saving the result"):
-        path = result.save(out)
-        metrics = result.metrics()
-        plot_path = None
-        if plot_target is not None and result.signals["t"].size > 1:
-            from ofsmc.viz import plot_run
-
-            plot_path = plot_run(result, plot_target)
+    path, metrics, plot_path = _save_outputs(result, out, plot_target)
     timing = result.meta["franka"]["timing"]
     if args.json:
         from ofsmc._json import json_safe
@@ -628,14 +639,9 @@ def cmd_franka(args: argparse.Namespace) -> int:
                         "plant": result.meta.get("plant")})
         print(json.dumps(json_safe(payload)))
     else:
-        meta = result.meta
         where = "dry run (ofsmc's simulator)" if args.dry_run else f"robot at {args.host}"
-        print(f"{scn.name}: {meta.get('robot')} · {meta.get('controller')} · {where} · "
-              f"{result.signals['t'].size} samples of {scn.sim.samples} · status "
-              f"{result.status}" + (f" at t = {result.t_end:.3f} s" if result.status != "ok"
-                                    else ""))
-        if result.message:
-            print(f"  {result.message}")
+        _print_headline(scn, result, f"{where} · {result.signals['t'].size} samples of "
+                        f"{scn.sim.samples}")
         _print_joint_metrics(result, metrics)
 
         def us(key: str) -> str:
@@ -648,13 +654,21 @@ def cmd_franka(args: argparse.Namespace) -> int:
               f"{timing['budget_us']:.0f} µs; {timing['missed_cycles']} missed cycles; command "
               f"success rate ≥ {'—' if rate is None else f'{rate:.3g}'}")
         print(f"result: {path}" + (f"   plot: {plot_path}" if plot_path else ""))
-    if result.status == "interrupted":
-        from ofsmc._signals import exit_code
+    return _exit_code(result, f"the robot was stopped and the log is saved in {path}")
 
-        print(f"ofsmc: interrupted at t = {result.t_end:.3f} s; the robot was stopped and the "
-              f"log is saved in {path}", file=sys.stderr)
-        return exit_code()
-    return 0 if result.status == "ok" else 1
+
+def cmd_table(args: argparse.Namespace) -> int:
+    """``ofsmc table FILE...``: each result file as a row of the benchmark's table."""
+    from ofsmc._json import json_safe
+    from ofsmc.bench import format_table, result_row
+    from ofsmc.sim import load_result
+
+    rows = [dict(result_row(load_result(f)), file=str(f)) for f in args.files]
+    if args.json:
+        print(json.dumps(json_safe(rows)))
+    else:
+        print(format_table(rows))
+    return 0
 
 
 def cmd_paper(args: argparse.Namespace) -> int:
@@ -1086,14 +1100,20 @@ def _robustness_report(args, table, rows, wall: float, tolerance: float) -> int:
     return 0
 
 
-def _print_metrics(scn, result, m: dict) -> None:
+def _print_headline(scn, result, what: str) -> None:
+    """The run's first lines: scenario, robot, controller, ``what`` ran, status, message."""
     meta = result.meta
-    print(f"{scn.name}: {meta.get('robot')} · {meta.get('controller')} · "
-          f"{scn.sim.duration:g} s at dt = {scn.sim.dt:g} s · seed {scn.sim.seed} · "
+    print(f"{scn.name}: {meta.get('robot')} · {meta.get('controller')} · {what} · "
           f"status {result.status}" + (f" at t = {result.t_end:.3f} s" if result.status != "ok"
                                        else ""))
     if result.message:
         print(f"  {result.message}")
+
+
+def _print_metrics(scn, result, m: dict) -> None:
+    meta = result.meta
+    _print_headline(scn, result, f"{scn.sim.duration:g} s at dt = {scn.sim.dt:g} s · seed "
+                    f"{scn.sim.seed}")
     for w in meta.get("design", {}).get("warnings", []):
         print(f"  design warning: {w}")
     _print_joint_metrics(result, m)

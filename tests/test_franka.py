@@ -371,6 +371,17 @@ def test_the_cli_dry_run_writes_a_result_that_replays_and_identifies(
     assert code == 0 and (tmp_path / "dry.html").stat().st_size > 10_000, err
     code, stdout, err = cli(["identify", str(out), "--out", str(tmp_path / "p.json")], capsys)
     assert code == 0, err
+    # the benchmark's table reads it (beside a simulation's result)
+    sim = tmp_path / "sim.npz"
+    assert cli(["run", "--duration", "0.5", "--out", str(sim), "--json"], capsys)[0] == 0
+    code, stdout, err = cli(["table", str(out), str(sim), "--json"], capsys)
+    assert code == 0, err
+    rows = json.loads(stdout)
+    assert [r["plant"] for r in rows] == ["dry-run", "pinocchio"]
+    assert rows[0]["status"] == "ok" and rows[0]["rms_error"] == pytest.approx(max(
+        d["rms_error"]))
+    code, stdout, _ = cli(["table", str(out)], capsys)
+    assert "dry-run" in stdout.splitlines()[2] and " ok " in stdout.splitlines()[2]
 
 
 # ------------------------------------------------------------- against franky-sim

@@ -253,3 +253,26 @@ def test_a_double_tap_interrupts_once(monkeypatch) -> None:
             signal.raise_signal(signal.SIGTERM)
     assert exit_code() == 143
 
+
+
+def test_a_signal_held_while_saving_stops_the_next_work_of_a_command_only() -> None:
+    """A Ctrl-C that lands in a deferred block (a run being saved) is not dropped: inside a
+    command the next checkpoint raises it (``ofsmc paper`` with workers once went on to the
+    end and exited 0); ofsmc as a library records it for the caller only."""
+    from ofsmc._signals import (
+        deferred_interrupts,
+        pending_interrupt,
+        raise_if_interrupted,
+        terminate_as_interrupt,
+    )
+
+    with terminate_as_interrupt():
+        with deferred_interrupts("saving") as got:
+            os.kill(os.getpid(), signal.SIGINT)
+        assert got == [signal.SIGINT] and pending_interrupt()
+        with pytest.raises(KeyboardInterrupt):
+            raise_if_interrupted("the next run")
+    with deferred_interrupts("saving") as got:  # a library call: nothing kept beyond `got`
+        os.kill(os.getpid(), signal.SIGINT)
+    assert got == [signal.SIGINT] and not pending_interrupt()
+    raise_if_interrupted("the next run")

@@ -8,8 +8,9 @@ from ofsmc.bench.sweep import (
     format_table,
     make_rows,
     parse_controller,
+    result_row,
     run_row,
 )
 
 __all__ = ["DEFAULT_CONTROLLERS", "DEFAULT_ROBOTS", "EXECUTORS", "BenchRow", "RowCache",
-           "format_table", "make_rows", "parse_controller", "run_row", "run_rows"]
+           "format_table", "make_rows", "parse_controller", "result_row", "run_row", "run_rows"]

@@ -37,6 +37,7 @@ __all__ = [
     "format_table",
     "make_rows",
     "parse_controller",
+    "result_row",
     "robot_fingerprint",
     "robot_label",
     "run_batch",
@@ -356,21 +357,47 @@ def run_row(row: BenchRow) -> dict[str, Any]:
 
 
 def _table_row(row: BenchRow, result, wall: float) -> dict[str, Any]:
+    out = dataclasses.asdict(row)
+    if row.adaptation is None:  # the law the adaptive rows ran by default
+        out["adaptation"] = _adaptation_law(result)
+    out.update(_outcome_columns(result, wall))
+    return json_safe(out)
+
+
+def _adaptation_law(result) -> str | None:
+    """The adaptation law a result's controller ran (``None``: it does not adapt by (16))."""
+    from ofsmc.control.registry import REGISTRY
+
+    spec = result.meta.get("scenario", {}).get("controller", {})
+    entry = REGISTRY.get(spec.get("name"))
+    if entry is not None and entry.adaptive and entry.family != "smo":
+        return (spec.get("adaptation") or {}).get("law")
+    return None
+
+
+def result_row(result) -> dict[str, Any]:
+    """The benchmark table's row of any result (``ofsmc run``, ``ofsmc franka``, a sweep's
+    own): what ran, read from its metadata, and its outcome (:func:`format_table`)."""
+    meta = result.meta
+    plant = meta.get("plant") or {}
+    engine = plant.get("engine", "pinocchio")
+    out = {"robot": meta.get("robot"), "controller": meta.get("controller"),
+           "plant": engine, "adaptation": _adaptation_law(result), "seed": meta.get("seed"),
+           "noise": (meta.get("noise") or {}).get("sigma_q"), "mismatch": None,
+           "payload": None, "duration": meta.get("duration")}
+    wall = meta.get("wall_time")
+    out.update(_outcome_columns(result, wall if isinstance(wall, int | float) else 0.0))
+    return json_safe(out)
+
+
+def _outcome_columns(result, wall: float) -> dict[str, Any]:
     m = result.metrics()
 
     def worst(key: str) -> float | None:
         vals = [v for v in m.get(key, []) if v is not None and math.isfinite(v)]
         return max(vals) if vals else None
 
-    out = dataclasses.asdict(row)
-    if row.adaptation is None:  # the law the adaptive rows ran by default
-        spec = result.meta.get("scenario", {}).get("controller", {})
-        from ofsmc.control.registry import REGISTRY
-
-        entry = REGISTRY.get(spec.get("name"))
-        if entry is not None and entry.adaptive and entry.family != "smo":
-            out["adaptation"] = (spec.get("adaptation") or {}).get("law")
-    out.update({
+    return {
         "status": result.status,
         "diverged": result.status == "diverged",
         "t_end": result.t_end,
@@ -383,8 +410,7 @@ def _table_row(row: BenchRow, result, wall: float) -> dict[str, Any]:
         "rms_error_joints": m["rms_error"],
         "wall_time": wall,
         "real_time_factor": result.t_end / wall if wall > 0 else None,
-    })
-    return json_safe(out)
+    }
 
 
 TABLE_COLUMNS = (

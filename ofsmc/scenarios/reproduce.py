@@ -31,7 +31,7 @@ def run_paper_scenarios(*, duration: float | None = None,
     ``keep(name, result)`` is called as each run ends, an interrupt deferred until it returns
     (so a run that finished is saved whatever moment a Ctrl-C comes); ``report(name, result,
     seconds)`` after it."""
-    from ofsmc._signals import deferred_interrupts
+    from ofsmc._signals import deferred_interrupts, raise_if_interrupted
 
     tasks = []
     for name in CLAIM_RUNS:
@@ -48,6 +48,7 @@ def run_paper_scenarios(*, duration: float | None = None,
                 keep(name, res)
         if report is not None:
             report(name, res, seconds)
+        raise_if_interrupted("the next run")  # a Ctrl-C held while saving stops the rest
 
     if workers > 1:
         _run_in_pool(tasks, workers, finish)
