@@ -137,8 +137,8 @@ def get_argument_parser() -> argparse.ArgumentParser:
                    "adds joint effects")
     p.add_argument("--realtime", choices=("auto", "enforce", "ignore"), default="auto",
                    help="libfranka's real-time requirement: enforce (a real-time kernel), "
-                   "ignore, or auto (default: ignore on a loopback address, i.e. a simulator; "
-                   "else enforce)")
+                   "ignore, or auto (default: ignore on a loopback address, i.e. a simulator, "
+                   "and for a dry run, which only reads the robot; else enforce)")
     p.add_argument("--rotor-inertia", action="store_true",
                    help="add each joint's reflected rotor inertia (the URDF's motor_inertia × "
                    "gear_ratio²) to the model as armature (franky-sim simulates rotors; the "
@@ -151,12 +151,15 @@ def get_argument_parser() -> argparse.ArgumentParser:
     p.add_argument("--start-velocity", type=float, metavar="RAD_S",
                    help="peak joint velocity of the move to the start pose [rad/s] "
                    "(default 0.3)")
+    p.add_argument("--reference-velocity", type=float, metavar="FRACTION",
+                   help="the largest fraction of a joint's velocity limit the reference may "
+                   "ask for (default 0.5)")
     p.add_argument("--max-error", type=float, metavar="RAD",
                    help="stop the robot when a joint is this far from its reference [rad] "
                    "(default 0.3)")
     _add_law_options(p)
     _add_theta_options(p)
-    _add_output_options(p, "out/franka-<controller>.npz")
+    _add_output_options(p, "out/franka-<controller>[-dry-run].npz")
     p.set_defaults(func=cmd_franka, scenario=None, robot=None, dt=None, substeps=None,
                    noise=None, counts_per_rev=None, delay=None, seed=None, lock=None,
                    plant=None, path=None, integrator=None)
@@ -591,6 +594,8 @@ def _franka_config(args: argparse.Namespace):
         raise ConfigError(f"--cutoff {args.cutoff!r}: expected a frequency [Hz] below 1000 or "
                           "'none'") from None
     given = {"cutoff_frequency": cutoff, "rate_limit": not args.no_rate_limit}
+    if args.reference_velocity is not None:
+        given["reference_velocity_fraction"] = args.reference_velocity
     for name in ("start_velocity", "max_error"):
         if getattr(args, name) is not None:
             given[name] = getattr(args, name)
@@ -598,7 +603,8 @@ def _franka_config(args: argparse.Namespace):
         return FrankaConfig(**given)
     except ConfigError as err:
         flag = {"cutoff_frequency": "--cutoff", "start_velocity": "--start-velocity",
-                "max_error": "--max-error"}
+                "max_error": "--max-error", "reference_velocity_fraction":
+                "--reference-velocity"}
         name = str(err).split("=")[0]
         raise ConfigError(f"{flag.get(name, name)}: {err}") from None
 
@@ -636,6 +642,7 @@ def cmd_franka(args: argparse.Namespace) -> int:
                         "scenario": scn.name, "out": str(path),
                         "plot": None if plot_path is None else str(plot_path),
                         "timing": timing, "model": result.meta["franka"]["model"],
+                        "gains": result.meta.get("gains"),
                         "plant": result.meta.get("plant")})
         print(json.dumps(json_safe(payload)))
     else:

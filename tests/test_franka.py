@@ -488,3 +488,64 @@ def test_the_docs_python_example_runs(franky, tmp_path: Path, monkeypatch, capsy
     out = capsys.readouterr().out
     assert out.startswith("ok ") and "compute_p50_us" in out
     assert load_result(tmp_path / "f.npz").status == "ok"
+
+
+def test_a_model_file_ofsmc_wrote_can_be_given_back(two_link_franka, tmp_path: Path) -> None:
+    """``--urdf`` with the file a run recorded: its load is read back (meta tells the truth),
+    and a robot's load replaces it instead of being added twice."""
+    from ofsmc.franka import written_load
+
+    text = TWO_LINK.read_text().replace('<link name="link2"', '<link name="link8"', 1)
+    text = text.replace('link="link2"', 'link="link8"')
+    load = EndEffector(mass=0.5, com=(0.0, 0.0, 0.05), inertia=(1e-3, 0, 0, 0, 1e-3, 0, 0, 0,
+                                                                 1e-3))
+    first = franka_model(text, load, "t", folder=tmp_path)
+    again = first.urdf.read_text()
+    assert written_load(again).mass == pytest.approx(0.5)
+    twice = franka_model(again, load, "t", folder=tmp_path)  # not a duplicate link
+    q = np.array([0.4, -0.3])
+    np.testing.assert_allclose(twice.gravity_torque(q), first.gravity_torque(q), atol=1e-12)
+    _, model = connect(urdf=first.urdf, dry_run=True, folder=tmp_path)
+    assert model.load.mass == pytest.approx(0.5)
+    # not a URDF: refused naming the file, nothing written to the cache
+    junk = tmp_path / "junk.urdf"
+    junk.write_text("root:x:0:0:root:/root:/bin/bash\n")
+    before = set(tmp_path.rglob("*.urdf"))
+    with pytest.raises(RobotLoadError, match=r"junk.urdf: not a URDF"):
+        connect(urdf=junk, dry_run=True, folder=tmp_path)
+    assert set(tmp_path.rglob("*.urdf")) == before
+
+
+def test_the_logged_gains_are_the_ones_that_ran(two_link_franka) -> None:
+    from ofsmc.scenarios import build
+
+    model = two_link_franka
+    q0 = model.robot.posture()
+    scn = _scenario(model, q0, 0.2)
+    res = run_franka(scn, _Scripted(model, q0), model)
+    _, controller, _ = build(scn)
+    np.testing.assert_allclose(res.meta["gains"]["k_feedback"], controller.gains.k_feedback)
+    assert res.meta["gains"]["k_feedback"] != scn.controller.gains.k_feedback  # the defaults'
+
+
+def test_a_reference_setting_that_would_do_nothing_is_refused(two_link_franka) -> None:
+    """omega_n sets the per-robot default amplitude only: with the robot's amplitude (or on
+    the excitation reference) it cannot apply."""
+    model = two_link_franka
+    q0 = model.robot.posture()
+    scn = _scenario(model, q0, 0.5, reference__kind="sine", reference__omega_n=0.5)
+    with pytest.raises(ConfigError, match="reference.omega_n cannot apply to the sine"):
+        run_franka(scn, _Scripted(model, q0), model)
+
+
+def test_the_excitation_reference_says_how_to_allow_it(two_link_franka) -> None:
+    model = two_link_franka
+    q0 = model.robot.posture()
+    scn = _scenario(model, q0, 2.0, reference__kind="excitation")
+    try:
+        res = run_franka(scn, _Scripted(model, q0), model)
+    except ConfigError as err:
+        assert "--reference-velocity 0.8" in str(err)
+        res = run_franka(scn, _Scripted(model, q0), model,
+                         FrankaConfig(reference_velocity_fraction=0.8))
+    assert res.status == "ok"

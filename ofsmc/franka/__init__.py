@@ -36,7 +36,13 @@ from ofsmc.franka.loop import (
     cycle_statistics,
     run_franka,
 )
-from ofsmc.franka.model import EndEffector, FrankaModel, end_effector_urdf, franka_model
+from ofsmc.franka.model import (
+    EndEffector,
+    FrankaModel,
+    end_effector_urdf,
+    franka_model,
+    written_load,
+)
 from ofsmc.franka.protocol import fetch_robot_urdf
 
 __all__ = ["CYCLE", "DEFAULT_AMPLITUDE", "FRANKA_SETTINGS", "REALTIME", "EndEffector",
@@ -88,12 +94,14 @@ def connect(host: str | None = None, *, urdf: str | Path | None = None, dry_run:
 
             raise RobotLoadError(f"cannot read the URDF {path}: {err}") from err
         source = str(path)
-    if host is None:
-        model = franka_model(text, EndEffector(), source, folder=folder, rotor=rotor)
+    if host is None:  # the load the file carries (an ofsmc-written model has one)
+        load = written_load(text, source) or EndEffector()
+        model = franka_model(text, load, source, folder=folder, rotor=rotor)
         return SimulatedFranka(model), model
     if text is None:
         text, source = fetch_robot_urdf(host), f"served by {host}"
-    real = LibfrankaRobot(host, realtime)
+    # a dry run only reads the robot: no control loop, so no real-time requirement by default
+    real = LibfrankaRobot(host, "ignore" if dry_run and realtime == "auto" else realtime)
     state = real.read()
     load = EndEffector(mass=state.m_total, com=tuple(state.F_x_Ctotal),
                        inertia=tuple(state.I_total))

@@ -98,6 +98,11 @@ class LibfrankaRobot:
             pf.RealtimeConfig.kEnforce
         try:
             self._robot = pf.Robot(host, cfg)
+        except pf.RealtimeException as err:
+            raise RobotInterfaceError(
+                f"libfranka refused to connect to {host} with realtime={self.realtime}: {err} "
+                "(run on a real-time kernel with SCHED_FIFO allowed; --realtime ignore runs "
+                "without one, for a simulator or a dry run only)") from err
         except Exception as err:
             raise RobotInterfaceError(f"libfranka cannot connect to {host}: "
                                       f"{type(err).__name__}: {err}") from err

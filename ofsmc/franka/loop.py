@@ -189,7 +189,7 @@ class StartMotion:
 
 
 def check_reference(reference, robot, duration: float, config: FrankaConfig,
-                    step: float = 0.005) -> None:
+                    step: float = 0.005, remedy: str = "lower reference.amplitude") -> None:
     """Refuse a reference that would drive a joint near its limit or too fast, anywhere in
     ``[0, duration]`` (sampled every ``step`` [s]), before the robot moves.
 
@@ -207,14 +207,14 @@ def check_reference(reference, robot, duration: float, config: FrankaConfig,
             raise ConfigError(
                 f"the reference takes {robot.joint_names[i]} to {q[i]:.3f} rad at t = {t:.2f} s, "
                 f"outside [{lo[i]:.3f}, {hi[i]:.3f}] (its limits less 2 × position_margin): "
-                "lower reference.amplitude or move reference.offset")
+                f"{remedy}, or move reference.offset")
         fast = np.flatnonzero(np.abs(qd) > vmax)
         if fast.size:
             i = int(fast[0])
             raise ConfigError(
                 f"the reference moves {robot.joint_names[i]} at {qd[i]:.3f} rad/s at t = "
                 f"{t:.2f} s, above {vmax[i]:.3f} rad/s ({config.reference_velocity_fraction:g} "
-                "of its velocity limit): lower reference.amplitude or slow it down")
+                f"of its velocity limit, reference_velocity_fraction): {remedy}")
 
 
 def check_franka_scenario(scn, dry_run: bool = False) -> None:
@@ -270,7 +270,12 @@ def run_franka(scn, robot, model, config: FrankaConfig | None = None, *,
     if nv != model.robot.nv:
         raise ConfigError(f"the controller has {nv} joints, the robot {model.robot.nv}")
     dt, n = CYCLE, sim.samples
-    check_reference(controller.reference, model.robot, sim.duration, config)
+    remedy = ("the excitation reference is optimized up to 0.8 of the velocity limits: "
+              "allow that (--reference-velocity 0.8) or use --reference exciting"
+              if scn.reference.kind == "excitation" else
+              "lower reference.amplitude, or slow it down (reference.period, frequency or "
+              "move_time)")
+    check_reference(controller.reference, model.robot, sim.duration, config, remedy=remedy)
     state = robot.read()
     if state.errors or state.mode == "Reflex":
         raise RobotInterfaceError(f"the robot is not ready: mode {state.mode}, errors "
@@ -370,7 +375,8 @@ def run_franka(scn, robot, model, config: FrankaConfig | None = None, *,
                     progress(k, n)
                 raise_if_interrupted("the next cycles")  # a Ctrl-C a library swallowed
     except _SafetyStop as err:
-        status, message = "stopped", f"ofsmc stopped the robot at t = {k * dt:.3f} s: {err}"
+        status, message = "stopped", (f"the robot was stopped at t = {k * dt:.3f} s by "
+                                      f"ofsmc's check: {err}")
     except MeasurementError as err:
         status, message = "diverged", (f"the controller refused the sample at t = {k * dt:.3f} "
                                        f"s: {err}")
@@ -415,7 +421,8 @@ def _result(scn, robot, model, config, plant_robot, controller, sim, motion, off
         "franka": {"model": model.describe(), "config": config.as_dict(),
                    "start": {"duration": motion.duration,
                              "from": motion.start.tolist(), "to": motion.goal.tolist(),
-                             "distance": off},
+                             "distance": float(np.max(np.abs(motion.goal - motion.start))),
+                             "residual": off},
                    "clipped_samples": shaper.clipped,
                    "timing": cycle_statistics(signals_out)},
     })

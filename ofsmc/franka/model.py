@@ -21,10 +21,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ofsmc.errors import RobotInterfaceError, RobotLoadError
+from ofsmc.errors import RobotInterfaceError, RobotLoadError, RobotModelError
 
 __all__ = ["EARTH_GRAVITY", "FLANGE_LINK", "EndEffector", "FrankaModel", "end_effector_urdf",
-           "franka_model", "rotor_inertia_urdf"]
+           "franka_model", "rotor_inertia_urdf", "written_load"]
 
 #: the flange, libfranka's last link (``RobotModel::kLastLinkName``)
 FLANGE_LINK = "link8"
@@ -47,14 +47,60 @@ class EndEffector:
         return {"mass": self.mass, "com": list(self.com), "inertia": list(self.inertia)}
 
 
+def _parse(urdf: str, source: str):
+    from lxml import etree
+
+    try:
+        root = etree.fromstring(urdf.encode())
+    except etree.XMLSyntaxError as err:
+        raise RobotLoadError(f"{source}: not a URDF (malformed XML: {err})") from err
+    if root.tag != "robot":
+        raise RobotLoadError(f"{source}: not a URDF (its root element is <{root.tag}>, "
+                             "expected <robot>)")
+    return root
+
+
+def written_load(urdf: str, source: str = "the URDF") -> EndEffector | None:
+    """The load ofsmc wrote into ``urdf`` (:func:`end_effector_urdf`), or ``None``.
+
+    Raises:
+        RobotLoadError: ``urdf`` is not a URDF (the message names ``source``).
+    """
+    root = _parse(urdf, source)
+    link = root.find(f"link[@name='{_LOAD_LINK}']")
+    inertial = None if link is None else link.find("inertial")
+    if inertial is None:
+        return None
+    i = inertial.find("inertia").attrib
+    xx, xy, xz, yy, yz, zz = (float(i[k]) for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"))
+    return EndEffector(mass=float(inertial.find("mass").get("value")),
+                       com=tuple(float(x) for x in inertial.find("origin").get("xyz").split()),
+                       inertia=(xx, xy, xz, xy, yy, yz, xz, yz, zz))
+
+
+def _without_written_load(urdf: str) -> str:
+    """``urdf`` without a load ofsmc wrote into it before (a model file given back)."""
+    if _LOAD_LINK not in urdf:
+        return urdf
+    from lxml import etree
+
+    root = _parse(urdf, "the URDF")
+    for elem in list(root):
+        if elem.get("name") in (_LOAD_LINK, f"{_LOAD_LINK}_joint"):
+            root.remove(elem)
+    return etree.tostring(root, encoding="unicode")
+
+
 def end_effector_urdf(urdf: str, load: EndEffector, flange: str = FLANGE_LINK) -> str:
-    """``urdf`` with ``load`` as a fixed link on ``flange`` (the text unchanged for no load).
+    """``urdf`` with ``load`` as a fixed link on ``flange`` (the text unchanged for no load),
+    in place of a load ofsmc wrote into it before.
 
     Raises:
         RobotLoadError: the URDF has no link ``flange`` or no closing ``</robot>``.
     """
     if load.mass <= 0.0:
         return urdf
+    urdf = _without_written_load(urdf)
     if not re.search(rf'<link\s+name\s*=\s*"{re.escape(flange)}"', urdf):
         raise RobotLoadError(f"the robot's URDF has no link {flange!r} to carry the "
                              f"end-effector load of {load.mass:g} kg")
@@ -170,6 +216,7 @@ def franka_model(urdf: str, load: EndEffector, source: str,
             f"the robot reports gravity {np.round(g, 3).tolist()} m/s² in its base frame: ofsmc's "
             "models take (0, 0, −9.81) (a robot mounted upright); a tilted mount is not "
             "supported")
+    _parse(urdf, source)  # nothing that is not a URDF reaches the cache
     text = end_effector_urdf(urdf, load)
     rotors: dict[str, float] = {}
     if rotor:
@@ -185,6 +232,10 @@ def franka_model(urdf: str, load: EndEffector, source: str,
         except OSError as err:
             raise RobotLoadError(f"cannot write the robot's model to {path}: {err} (set "
                                  "OFSMC_CACHE to a writable folder)") from err
-    robot = load_robot(str(path), params="full", lock=())
+    try:
+        robot = load_robot(str(path), params="full", lock=())
+    except (RobotLoadError, RobotModelError) as err:
+        raise type(err)(f"the robot's model ({source}, written to {path}) does not load: "
+                        f"{err}") from err
     return FrankaModel(urdf=path, source=source, load=load,
                        gravity=tuple(float(x) for x in g), robot=robot, rotor=rotors)

@@ -433,7 +433,9 @@ def check_settings(scn: Scenario) -> None:
                                   f"{', '.join(settings)})")
         elif group == "reference" and rest and rest != "kind":
             kind = scn.reference.kind
-            used = tuple(dict.fromkeys(REFERENCE_FIELDS[kind] + (("omega_n",) if scn.auto
+            # the per-robot default amplitude reads omega_n, when it is used
+            auto_amplitude = scn.auto and kind != "excitation" and scn.reference.amplitude is None
+            used = tuple(dict.fromkeys(REFERENCE_FIELDS[kind] + (("omega_n",) if auto_amplitude
                                                                  else ())))
             if rest not in used:
                 raise ConfigError(f"{path} cannot apply to the {kind} reference (it reads "

@@ -10,6 +10,7 @@ Ctrl-C stops it with ``interrupted``; in both cases the log up to that sample is
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import logging
 import math
@@ -528,6 +529,11 @@ def describe_run(plant_robot, controller: Controller) -> dict[str, Any]:
         "params": plant_robot.parameterization.kind,
         "theta_true": plant_robot.theta.tolist(),
         "controller": controller.name,
+        # the gains that ran (the per-robot defaults fill them in: the scenario keeps what was
+        # asked, which may be the dataclass's default)
+        "gains": (None if getattr(controller, "gains", None) is None else
+                  {k: np.asarray(v, dtype=float).tolist()
+                   for k, v in dataclasses.asdict(controller.gains).items()}),
         "tau_max": [float(x) for x in controller.limit.tau_max],  # inf: no limit
         "versions": _versions(),
     }
