@@ -44,8 +44,10 @@ class Reference(ABC):
     def compiled(self) -> tuple[int, FloatArray]:
         """``(code, parameters)`` of this reference's compiled form in the compiled control
         sample (:mod:`ofsmc.control.sample`, evaluated by :func:`reference_at`):
-        :data:`SINUSOID`, :data:`FILTERED_SQUARE`, :data:`HARMONICS` (sums of sines, Fourier);
-        :data:`NOT_COMPILED` means none, and the step calls the reference from Python
+        :data:`~ofsmc.reference.SINUSOID`, :data:`~ofsmc.reference.FILTERED_SQUARE`,
+        :data:`~ofsmc.reference.HARMONICS` (sums of sines, Fourier);
+        :data:`~ofsmc.reference.NOT_COMPILED` means none, and the step calls the reference from
+        Python
         (~40 µs a sample for a NumPy one, against ~0.2 µs compiled)."""
         return NOT_COMPILED, np.zeros(0)
 
@@ -55,7 +57,8 @@ class Reference(ABC):
         return tuple(np.array([r[i] for r in rows]) for i in range(3))  # type: ignore[return-value]
 
     def check_limits(self, robot, duration: float, *, dt: float = 0.01) -> None:
-        """Raise :class:`ConfigError` if the trajectory leaves the robot's position or velocity
+        """Raise :class:`~ofsmc.errors.ConfigError` if the trajectory leaves the robot's position
+        or velocity
         limits within ``[0, duration]``; the message names the joint, the time and the values."""
         if robot.nv != self.nv:
             raise ShapeError(f"reference has {self.nv} joints but {robot.name} has {robot.nv}")
@@ -241,7 +244,8 @@ def _sample_rows(code, ref, times, Q, QD, QDD):
 @njit(cache=True)
 def reference_at(code, ref, t, q, qd, qdd):
     """The compiled reference ``(code, ref)`` of :meth:`Reference.compiled` at ``t`` into
-    ``q, qd, qdd`` (nothing for :data:`NOT_COMPILED`: the caller has filled them)."""
+    ``q, qd, qdd`` (nothing for :data:`~ofsmc.reference.NOT_COMPILED`: the caller has filled
+    them)."""
     n = q.size
     if code == SINUSOID:
         _sinusoid(t, ref[0:n], ref[n:2 * n], ref[2 * n:3 * n], ref[3 * n:4 * n],
@@ -300,7 +304,8 @@ class SumOfSines(Reference):
     .. math:: q_{d,i}(t) = c_i + \frac{A_i}{K} \sum_{k=1}^{K} \sin(\omega_{ik} t + \varphi_{ik}),
               \qquad \omega_{ik} = 2\pi f_0\, m_k (1 + 0.13\, i),
 
-    with the multiples ``m_k`` of :data:`EXCITING_MULTIPLES` and phases ``φ_ik = 2π(0.37 i +
+    with the multiples ``m_k`` of :data:`~ofsmc.reference.EXCITING_MULTIPLES` and phases ``φ_ik =
+    2π(0.37 i +
     0.21 k)``: every joint moves at K distinct, incommensurate frequencies, different from the
     other joints', so the regressor along the run excites every identifiable parameter
     (adaptation converges to the truth). ``|q_d − c| ≤ A`` at all times: with the per-robot

@@ -3,12 +3,13 @@ r"""The adaptation laws, siblings under one small interface (:class:`AdaptationL
 - :class:`GradientAdaptation`: :math:`\dot{\hat\theta} = \mathrm{Proj}(\hat\theta, -\Gamma Y^T S)`
   (16) with the smooth projection (17) (:class:`SmoothProjection`; the paper's + sign is an
   erratum), integrated at the control period.
-- :class:`LogDetAdaptation`: the physically consistent law (:func:`mirror_update`), mirror
-  descent in the log-det geometry of each body's pseudo-inertia.
+- :class:`LogDetAdaptation`: the physically consistent law
+  (:func:`~ofsmc.control.adaptation.mirror_update`), mirror descent in the log-det geometry of each body's pseudo-inertia.
 
 Each law hands over its compiled form, :meth:`AdaptationLaw.compiled`: an :class:`AdaptArrays`
 named tuple (its law code and arrays) that the one compiled control sample
-(:mod:`ofsmc.control.sample`) and the Python step both pass to :func:`adaptation_update`.
+(:mod:`ofsmc.control.sample`) and the Python step both pass to
+:func:`~ofsmc.control.adaptation.adaptation_update`.
 """
 
 from __future__ import annotations
@@ -91,7 +92,8 @@ def projection_rate_into(theta, psi, lo, hi, inv_delta, out):
 @njit(cache=True)
 def update_fields(theta, g, law, gamma, lo, hi, inv_delta, floor, ceil, blocks, gamma_b, dt,
                   out):
-    """:func:`adaptation_update` with the :class:`AdaptArrays` fields spread (how Python calls
+    """:func:`~ofsmc.control.adaptation.adaptation_update` with the :class:`AdaptArrays` fields
+    spread (how Python calls
     it: entering compiled code with a named tuple costs ~10 µs, with its arrays ~1 µs)."""
     _update(theta, g, law, gamma, lo, hi, inv_delta, floor, ceil, blocks, gamma_b, dt, out)
 
@@ -118,7 +120,7 @@ def adaptation_update(theta, g, ad, dt, out):
     r"""One sample of the law ``ad`` (an :class:`AdaptArrays`) given :math:`g = Y^T S` (the
     compiled law forms it without Y): the gradient law (16)–(17),
     :math:`\hat\theta^+ = \hat\theta + \Delta t\,\mathrm{Proj}(\hat\theta, -\Gamma g)` kept in
-    ``[a − δ, b + δ]``, or the log-det law (:func:`mirror_update`)."""
+    ``[a − δ, b + δ]``, or the log-det law (:func:`~ofsmc.control.adaptation.mirror_update`)."""
     _update(theta, g, ad.law, ad.gamma, ad.lo, ad.hi, ad.inv_delta, ad.floor, ad.ceil,
             ad.blocks, ad.gamma_b, dt, out)
 
@@ -127,7 +129,7 @@ def adaptation_update(theta, g, ad, dt, out):
 def adaptation_step(theta, Y, S, law, gamma, lo, hi, inv_delta, floor, ceil, blocks, gamma_b,
                     dt, out):
     r"""One sample given Y and S (:math:`g = Y^T S` formed here; fields spread as in
-    :func:`update_fields`)."""
+    ``update_fields``)."""
     nv, p = Y.shape
     g = np.empty(p)
     for j in range(p):
@@ -166,7 +168,8 @@ def mirror_update(theta, g, blocks, gamma_b, dt, out):
     after scaling and squaring (:func:`~ofsmc.dense.expm_sym_into`), positive definite by the
     same argument in floating point too, at the trust region's step sizes. A size-1 block is
     the 1×1 case, ``x⁺ = x exp(−γ Δt x g)`` (the log-barrier of x): always > 0. Both are
-    capped to a relative step of :data:`MAX_RELATIVE_STEP` per sample (a trust region that
+    capped to a relative step of :data:`~ofsmc.control.adaptation.MAX_RELATIVE_STEP` per sample (a
+    trust region that
     keeps the exponential map, hence the cone).
     """
     J, G, L = np.empty((4, 4)), np.empty((4, 4)), np.empty((4, 4))
@@ -254,7 +257,8 @@ class SmoothProjection:
 
     def step(self, theta: FloatArray, psi: FloatArray, dt: float) -> FloatArray:
         """One Euler step of ``θ̇ = Proj(θ, Ψ)``, kept in ``[a − δ, b + δ]``: the compiled
-        gradient law (:func:`adaptation_update` with Γ = 1 and ``g = −Ψ``)."""
+        gradient law (:func:`~ofsmc.control.adaptation.adaptation_update` with Γ = 1 and ``g =
+        −Ψ``)."""
         theta = np.ascontiguousarray(theta, dtype=float)
         psi = np.ascontiguousarray(psi, dtype=float)
         out = np.empty_like(theta)
@@ -293,7 +297,7 @@ class AdaptationLaw(ABC):
 
     @abstractmethod
     def compiled(self) -> AdaptArrays:
-        """The law's compiled form (valid after :meth:`start`)."""
+        """The law's compiled form (valid after ``start()``)."""
 
     def start(self, theta0: FloatArray) -> None:  # noqa: B027 - a law may accept any θ̂(0)
         """Check θ̂(0) for this law (and set what depends on it)."""
@@ -343,7 +347,8 @@ class GradientAdaptation(AdaptationLaw):
 
 
 class LogDetAdaptation(AdaptationLaw):
-    r"""The physically consistent law (:func:`mirror_update`): each body's 10 parameters stay
+    r"""The physically consistent law (:func:`~ofsmc.control.adaptation.mirror_update`): each
+    body's 10 parameters stay
     inside the cone of positive definite pseudo-inertias, every positive scalar (a mass scale,
     a friction, an armature) stays > 0, at every sample.
 
@@ -354,7 +359,8 @@ class LogDetAdaptation(AdaptationLaw):
     default ``gain = 3`` is measured, not derived: on the 20 s exciting runs of panda, ur5 and
     kinova (θ̂(0) = θ/2) it tracks within 7 % of the gradient law or better; 1 tracks up to 65 %
     worse (slower adaptation), 10 made AOFBSMC escape on panda and ur5 before the trust region
-    of :data:`MAX_RELATIVE_STEP` (the natural flow ``Ĵ̇ = −γĴGĴ`` is quadratic in Ĵ) and tracks
+    of :data:`~ofsmc.control.adaptation.MAX_RELATIVE_STEP` (the natural flow ``Ĵ̇ = −γĴGĴ`` is
+    quadratic in Ĵ) and tracks
     no better with it. Its Lyapunov term is ``Σ_b d_ψ(J_b ‖ Ĵ_b) / γ_b`` (:meth:`divergence`).
 
     Args:

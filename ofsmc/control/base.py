@@ -21,7 +21,8 @@ __all__ = ["Controller"]
 class Controller(ABC):
     """A discrete-time joint-torque controller running at period ``dt``.
 
-    Subclasses implement :meth:`_control` (the law) and may extend :meth:`reset`. The base class
+    Subclasses implement ``_control`` (the law) and may extend
+    :meth:`~ofsmc.control.Controller.reset`. The base class
     evaluates the reference, runs the velocity observer when there is one, saturates the torque
     and keeps the internal signals in :attr:`signals` (arrays of the last step, for logging).
 
@@ -36,7 +37,8 @@ class Controller(ABC):
     """
 
     name: str = "controller"
-    #: how :meth:`step` and :meth:`update` run (set on the instance before :meth:`reset`):
+    #: how :meth:`~ofsmc.control.Controller.step` and :meth:`~ofsmc.control.Controller.update` run
+    #: (set on the instance before :meth:`~ofsmc.control.Controller.reset`):
     #:
     #: - ``"compiled"`` (default): the one compiled control sample
     #:   (:mod:`ofsmc.control.sample`) when the controller and its velocity source hand over a
@@ -95,7 +97,8 @@ class Controller(ABC):
 
     @property
     def max_period_error(self) -> float:
-        """:meth:`update` refuses a ``period`` off ``dt`` by more than this fraction of dt
+        """:meth:`~ofsmc.control.Controller.update` refuses a ``period`` off ``dt`` by more than
+        this fraction of dt
         (default 0.5: a missed cycle, period = 2 dt, is refused; jitter passes). The law runs
         at its own ``dt`` — its observer and adaptation are discretized there."""
         return float(self.limits[2])
@@ -116,7 +119,8 @@ class Controller(ABC):
                              "Pinocchio path")
 
     def _theta_start(self) -> FloatArray:
-        """θ̂ at :meth:`reset` for the compiled sample (none by default)."""
+        """θ̂ at :meth:`~ofsmc.control.Controller.reset` for the compiled sample (none by
+        default)."""
         return np.zeros(0)
 
     def _compiled(self):
@@ -139,8 +143,10 @@ class Controller(ABC):
 
     @step_mode.setter
     def step_mode(self, value: str) -> None:
-        """Checked at once; a change after :meth:`reset` ends the run in progress (its state
-        lives in the old mode's buffers): the next :meth:`step` asks for ``reset`` again."""
+        """Checked at once; a change after :meth:`~ofsmc.control.Controller.reset` ends the run in
+        progress (its state
+        lives in the old mode's buffers): the next :meth:`~ofsmc.control.Controller.step` asks for
+        ``reset`` again."""
         if value not in self.STEP_MODES:
             raise ConfigError(f"step_mode={value!r} is unknown; expected one of "
                               f"{', '.join(self.STEP_MODES)}")
@@ -171,7 +177,8 @@ class Controller(ABC):
         """The last step's signals (name → array): ``q_d, qd_d, qdd_d`` (the reference),
         ``q_hat, v_hat`` (with an observer), ``S, theta_hat`` (the sliding laws),
         ``tau_cmd`` (before saturation), ``tau``. After compiled steps, views of the last
-        step's buffer (:meth:`update` reuses two buffers: copy what you keep)."""
+        step's buffer (:meth:`~ofsmc.control.Controller.update` reuses two buffers: copy what you
+        keep)."""
         rt = self.__dict__.get("_rt")
         return self.__dict__["_signals"] if rt is None else rt.signals(self._current_out)
 
@@ -184,13 +191,13 @@ class Controller(ABC):
 
     @property
     def needs_velocity(self) -> bool:
-        """True when :meth:`step` needs ``v_measured`` (no observer)."""
+        """True when :meth:`~ofsmc.control.Controller.step` needs ``v_measured`` (no observer)."""
         return self.observer is None
 
     def reset(self, q0: FloatArray, v0: FloatArray | None = None, t0: float = 0.0) -> None:
         """Start at time ``t0`` [s] from the plant's state (observers start at ``q0`` and the
         reference velocity, i.e. ê(0) = e(0) with zero velocity error, unless ``v0`` is
-        given). Must be called before the first :meth:`step`."""
+        given). Must be called before the first :meth:`~ofsmc.control.Controller.step`."""
         nv = self.robot.nv
         t0 = _as_time(t0)
         q0 = as_vector("q0", q0, nv, error=MeasurementError)
@@ -221,7 +228,7 @@ class Controller(ABC):
                v_measured: ArrayLike | None = None) -> FloatArray:
         """The torque [N·m] to hold over the coming period, in the shape of a 1 kHz loop's
         callback (ros2_control's ``update(time, period)``): ``t`` the sample's time [s],
-        ``period`` the time since the last call [s] (checked against :attr:`dt` within
+        ``period`` the time since the last call [s] (checked against ``dt`` within
         :attr:`max_period_error`; the law runs at its own ``dt``), ``q_measured`` (and
         ``v_measured`` without an observer).
 
@@ -229,7 +236,8 @@ class Controller(ABC):
         :class:`~ofsmc.reference.FilteredSquareWave`; another reference is called from Python
         each sample) it allocates nothing: the result is a view of one of two buffers used in
         turn, valid until the call after next (copy it to keep it). ``period`` must be a real
-        number. Every check of :meth:`step` applies; a refused sample raises
+        number. Every check of :meth:`~ofsmc.control.Controller.step` applies; a refused sample
+        raises
         :class:`~ofsmc.errors.MeasurementError` with the state and the last torque intact.
         """
         rt = self.__dict__.get("_rt")
@@ -286,7 +294,8 @@ class Controller(ABC):
         Every input is checked before any state changes: ``q_measured`` (and ``v_measured``
         when given) must be finite vectors of length ``nv`` (``ShapeError`` for a wrong shape,
         :class:`~ofsmc.errors.MeasurementError` for NaN/inf), and ``t`` finite, ≥ the ``t0`` of
-        :meth:`reset` and later than the previous step's. A sample whose torque or new state
+        :meth:`~ofsmc.control.Controller.reset` and later than the previous step's. A sample whose
+        torque or new state
         comes out non-finite (e.g. a finite but absurd position) is rejected the same way, with
         the controller's state restored: one bad sample never poisons θ̂ or an observer, and
         the caller can hold the last torque or stop.
@@ -321,7 +330,8 @@ class Controller(ABC):
         return tau
 
     def _check_sample(self, t, q_measured, v_measured) -> tuple:
-        """``(t, q, q̇)`` checked as :meth:`step` says (float64 vectors), or the error."""
+        """``(t, q, q̇)`` checked as :meth:`~ofsmc.control.Controller.step` says (float64 vectors),
+        or the error."""
         if not hasattr(self, "_t0"):
             raise ConfigError(
                 f"{self.name}: call reset(q0) with the robot's current position before the first "

@@ -11,8 +11,9 @@ and the composite law adds the gradient of ``½ εᵀRε`` to the tracking term:
 
 .. math:: g = Y^T S - W_f^T R\,\varepsilon,
 
-which the gradient law (16)–(17) or the log-det law (:func:`~ofsmc.control.adaptation.
-mirror_update`: the prediction gradient joins ``YᵀS`` in G before the exponential map, so
+which the gradient law (16)–(17) or the log-det law (
+:func:`~ofsmc.control.adaptation.mirror_update`: the prediction gradient joins ``YᵀS`` in G before
+the exponential map, so
 bodies stay physical) turns into the next θ̂. Without noise ``ε = W_f θ̃``, so V = ½SᵀMS + (the
 law's parameter term) gains ``−θ̃ᵀW_fᵀRW_fθ̃ ≤ 0``: the composite laws decrease the same V.
 

@@ -1,4 +1,5 @@
-"""Build controllers by their CLI names, from the one registry of controllers (:data:`REGISTRY`:
+"""Build controllers by their CLI names, from the one registry of controllers
+(:data:`~ofsmc.control.registry.REGISTRY`:
 name, equations, whether it adapts or needs only positions, the velocity sources it takes and
 the simulation paths that run it). The CLI, the scenarios and the benchmark read it."""
 
@@ -45,7 +46,7 @@ class ControllerSpec:
     """Everything needed to build a controller, as plain data (scenarios, CLI, benchmark).
 
     Attributes:
-        name: one of :data:`CONTROLLERS`.
+        name: one of ``CONTROLLERS`` (:mod:`ofsmc.control.registry`).
         velocity: velocity source of the state-feedback ones: ``true``, ``difference``,
             ``levant`` or ``linear`` (the linear observer's velocity with the measured position).
         gains: sliding-mode gains.

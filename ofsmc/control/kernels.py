@@ -3,7 +3,7 @@ r"""Compiled (numba) kernels of the sliding-mode laws' elementwise arithmetic.
 The laws are a few dozen operations on vectors of 2–7 joints and ≤ 70 parameters; as NumPy
 calls each costs ~0.5 µs of interpreter overhead, so a controller step costs several times the
 Pinocchio calls it makes. These kernels do the same arithmetic in one call each. They are the
-single implementation of :func:`sat`, the sliding variables and the feedback (3)/(15), used by
+single implementation of ``sat``, the sliding variables and the feedback (3)/(15), used by
 the classes in :mod:`ofsmc.control.shared` and by the one compiled control sample
 (:mod:`ofsmc.control.sample`); the adaptation laws' kernels are in
 :mod:`ofsmc.control.adaptation`.

@@ -12,7 +12,7 @@ r"""The control laws on the compiled dynamics: the sliding-mode family (3), (15)
 with :math:`Y\hat\theta + \text{known} = M(\hat\pi) \ddot q_r + C(\hat\pi; q, \dot q)\dot q_r +
 g(\hat\pi)` for :math:`\hat\pi = \pi_0 + P\hat\theta` (plus the joint terms' columns), and
 :math:`Y^T S = P^T Y_{\text{full}}^T S` from the same two forward passes
-(:func:`ofsmc.dynamics.tree.slotine_li_and_gradient_ws`): Y is never formed. Computed torque
+(``ofsmc.dynamics.tree.slotine_li_and_gradient_ws``): Y is never formed. Computed torque
 is :math:`\hat M(q)(\ddot q_d - K_d e_2 - K_p e_1) + \hat C(q, \dot q)\dot q + \hat g`, PD+
 :math:`\hat M \ddot q_d + \hat C(q, \dot q)\dot q_d + \hat g - K_p e_1 - K_d e_2`.
 

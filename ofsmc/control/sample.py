@@ -6,8 +6,9 @@ two cannot disagree.
 One sample is: **checks** (time order, the period, finite and plausible q and q̇) →
 **reference** (compiled for :class:`~ofsmc.reference.Sinusoid` and
 :class:`~ofsmc.reference.FilteredSquareWave`, else given by the caller) → **velocity source**
-(:func:`~ofsmc.observers.kernels.velocity_source`) → **law** (:func:`~ofsmc.control.law.
-control_law`) → **commit if finite** → **clip** (and, for the model-based observer (26), its
+(:func:`~ofsmc.observers.kernels.velocity_source`) → **law** (
+:func:`~ofsmc.control.law.control_law`) → **commit if finite** → **clip** (and, for the model-based
+observer (26), its
 model's acceleration under the applied torque). The sample is a transaction on a scratch copy
 of the state: a refused sample leaves θ̂ and the observer exactly as they were.
 
@@ -262,8 +263,8 @@ def control_sample(t, period, qm, vm, lim, ref_given, c, s, w, o):
     """One sample (the module's docstring); ``lim = (max |q|, max |q̇|, max |period/dt − 1|)``,
     ``period`` NaN when not checked, ``ref_given`` when the caller wrote the reference into
     ``o``. Returns 0 when taken (``o`` filled, the state advanced), else the reason it was
-    refused with the state untouched: :data:`BAD_TIME`, :data:`TIME_ORDER`,
-    :data:`BAD_PERIOD`, :data:`BAD_Q`, :data:`BAD_V`, :data:`NONFINITE`."""
+    refused with the state untouched: ``BAD_TIME``, ``TIME_ORDER``,
+    ``BAD_PERIOD``, ``BAD_Q``, ``BAD_V``, ``NONFINITE``."""
     n = qm.size
     lc, X, XI = c.law, s.X, s.XI
     nf = 3  # the flags; their scratch copy follows

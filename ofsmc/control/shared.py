@@ -1,7 +1,7 @@
 r"""The pieces every sliding-mode controller here shares, written once.
 
-- :func:`sat`: :math:`\mathrm{sat}(y) = \mathrm{clip}(y, -1, 1)`.
-- :func:`sliding_variables`: :math:`S = e_2 + \lambda e_1`, :math:`\dot q_r = \dot q_d - \lambda
+- ``sat``: :math:`\mathrm{sat}(y) = \mathrm{clip}(y, -1, 1)`.
+- ``sliding_variables``: :math:`S = e_2 + \lambda e_1`, :math:`\dot q_r = \dot q_d - \lambda
   e_1`, :math:`\ddot q_r = \ddot q_d - \lambda e_2` (the paper's "λ ė2" is a typo, SPEC §6).
 - the adaptation laws (16)–(17) and log-det: :mod:`ofsmc.control.adaptation`.
 - :class:`TorqueLimit`: :math:`\tau_i \leftarrow \tau_{\max,i}\,\mathrm{sat}(\tau_i/\tau_{\max,i})`.

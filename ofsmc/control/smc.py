@@ -1,5 +1,5 @@
 r"""The sliding-mode family of the paper, one class (its arithmetic in
-:mod:`ofsmc.control.kernels`, the same as :func:`~ofsmc.control.shared.sliding_variables`):
+:mod:`ofsmc.control.kernels`, the same as ``ofsmc.control.shared.sliding_variables``):
 
 - SMC (3): fixed θ̂, ``τ = Y θ̂ + known − 𝒦 S − K sat(S/φ)``;
 - ASMC (15)–(17): the same with :math:`\dot{\hat\theta} = \mathrm{Proj}(\hat\theta, -\Gamma Y^T S)`;

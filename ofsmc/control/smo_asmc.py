@@ -50,7 +50,7 @@ class SMOAdaptiveController(Controller):
         lam: Λs per joint [1/s].
         eta: adaptation gain η (Γ⁻¹ in the paper's notation), scalar or per parameter.
         theta_hat: initial estimate (default the robot's θ).
-        observer: :class:`SlidingModeObserverConfig`.
+        observer: :class:`~ofsmc.observers.SlidingModeObserverConfig`.
         switching_gain: K ≥ 0 of the discontinuous term −K sgn(ŝ) added to (28) (0: none).
         reconstruct: adapt with the paper's reconstructed s and q̈_r (True) or with the
             controller's own ŝ and regressor (False).

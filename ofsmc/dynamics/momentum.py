@@ -12,7 +12,7 @@ b), so
 .. math:: (C^T \dot q)_i = \sum_{b \in \text{subtree}(i)} V_b^T\, I_b\, X_{b←i}(V_i × S_i),
 
 bilinear in the body's inertia — each term's regressor is ``∂/∂π_b ⟨V_b, I(π_b) Z⟩``
-(:func:`~ofsmc.dynamics.tree._grad_add`). O(n²) per sample.
+(``ofsmc.dynamics.tree._grad_add``). O(n²) per sample.
 
 Joint terms (armature's ``diag(q̇)`` in ``Y_p``, friction's in ``Y_h``) are the caller's.
 """

@@ -195,7 +195,7 @@ def franka_model(urdf: str, load: EndEffector, source: str,
     """Write the robot's model (``urdf`` text with ``load``) to a file named by its content
     under ``folder`` (default ``$OFSMC_CACHE/franka`` or ``~/.cache/ofsmc/franka``) and load
     it; with ``rotor``, each joint's reflected rotor inertia as its armature
-    (:func:`rotor_inertia_urdf`).
+    (:func:`~ofsmc.franka.model.rotor_inertia_urdf`).
 
     ``gravity`` is what the robot reports; a zero vector (a simulator that does not fill
     ``O_ddP_O``) means Earth's, (0, 0, −9.81). ofsmc's models take gravity along −z: a robot

@@ -9,8 +9,9 @@ prior's,
         + \tfrac12 \sum_j \bigl((x_j - x_j^0) / s_j\bigr)^2\Bigr]
 
 over the full parameters ``x`` (10 per body, then the joint terms: friction, armature) with
-``d_ψ(J‖J⁰) = tr(J⁰⁻¹ J) − log det J + log det J⁰ − 4`` (:func:`~ofsmc.robot.pseudo_inertia.
-log_det_divergence`) and a Euclidean pull for the joint terms (scale ``s_j``: the prior's value,
+``d_ψ(J‖J⁰) = tr(J⁰⁻¹ J) − log det J + log det J⁰ − 4`` (
+:func:`~ofsmc.robot.pseudo_inertia.log_det_divergence`) and a Euclidean pull for the joint terms
+(scale ``s_j``: the prior's value,
 or a floor where it is 0). J is linear in x, ``−log det`` is convex and infinite on the cone's
 boundary: the problem is **strictly convex** for λ > 0 on the open set of physical bodies, so
 damped Newton along the central path from the prior (which must be physical) converges to
@@ -155,7 +156,7 @@ def solve_regularized(H: FloatArray, b: FloatArray, c: float, prior: FloatArray,
     non-physical body, and damped Newton then crawls along the cone's boundary (its progress
     per step scales with the weight: thousands of steps). So the solution follows the central
     path: from the prior (it must be physical) at a weight as large as the data term there,
-    or from ``start`` solved at ``start_weight``, down by :data:`PATH_RATIO` per stage, each
+    or from ``start`` solved at ``start_weight``, down by ``PATH_RATIO`` per stage, each
     solution starting the next (5–30 Newton steps a stage). ``start`` without
     ``start_weight``: Newton from there directly.
 

@@ -48,8 +48,9 @@ class Log:
 def load_log(path: str | Path, robot) -> Log:
     """A result file (``.npz``) or CSV of ``robot``, checked.
 
-    A result file must be of ``robot`` by its kinematics (:meth:`~ofsmc.Robot.
-    kinematic_signature`, not only its joint names) and must not have diverged. A CSV must
+    A result file must be of ``robot`` by its kinematics (
+    :meth:`~ofsmc.robot.Robot.kinematic_signature`, not only its joint names) and must not have
+    diverged. A CSV must
     start with the header ``t, q_<joint>…, tau_<joint>…`` naming ``robot``'s joints (a CSV
     carries no kinematics: its header is all that says whose it is), every cell a finite
     number, every row as long as the header, ``t`` strictly increasing.
@@ -172,8 +173,9 @@ def check_outliers(log: Log, robot) -> None:
     sample). A sample's offset from its neighbours' midpoint, ``e_k = q_k − (q_{k−1} +
     q_{k+1})/2 = −q̈ dt²/2``, is bounded for a real arm by what its torques can accelerate:
     ``|e| ≤ 3 · (|M⁻¹τ| + |M⁻¹g|) dt²/2`` with M where the arm is
-    (:func:`_acceleration_bound`; the factor for the velocity terms), plus
-    :data:`OUTLIER_SIGMAS` robust σ of the noise and the encoder's step. A sample beyond that
+    (``_acceleration_bound``; the factor for the velocity terms), plus
+    :data:`~ofsmc.ident.logs.OUTLIER_SIGMAS` robust σ of the noise and the encoder's step. A sample
+    beyond that
     is an outlier.
 
     Raises:
@@ -276,7 +278,7 @@ def high_frequency(log: Log, cutoff: float) -> FloatArray:
     sample-rate oscillation of the loop puts energy where the low-pass cannot follow it, and
     the regressor of the filtered signals no longer equals the filtered torque (the dynamics
     are nonlinear in q and q̇): those samples are left out of the fit
-    (:data:`MAX_HIGH_FREQUENCY`)."""
+    (:data:`~ofsmc.ident.logs.MAX_HIGH_FREQUENCY`)."""
     import scipy.ndimage
     import scipy.signal
 
@@ -322,7 +324,8 @@ def noise_share(log: Log, cutoff: float, robot) -> FloatArray:
     """Per joint, the share of the torque that the position noise reaching q̈ would explain:
     ``‖M (σ_q̈)‖_j / RMS(τ_j)`` with σ_q the noise of the raw positions (robust σ of their third
     difference / √20) and σ_q̈ = σ_q times the noise gain of the filter and the second
-    difference. Above :data:`MAX_NOISE_SHARE` the regressor's q̈ is mostly noise: the
+    difference. Above :data:`~ofsmc.ident.logs.MAX_NOISE_SHARE` the regressor's q̈ is mostly noise:
+    the
     solution shrinks towards zero (errors in variables) while its σ stays small."""
     import scipy.signal
 

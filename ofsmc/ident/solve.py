@@ -55,7 +55,8 @@ PRIORS = ("urdf", "box")
 
 @dataclass
 class Identification:
-    """What :func:`identify` found (JSON: :meth:`to_dict`, :meth:`save`).
+    """What :func:`identify` found (JSON: :meth:`~ofsmc.ident.Identification.to_dict`,
+    :meth:`~ofsmc.ident.Identification.save`).
 
     ``std`` is the calibrated σ (the HAC sandwich of :mod:`ofsmc.ident.uncertainty`; for IV,
     IV's), ``std_classical`` the σ that treats the rows as independent, ``effective_samples``
@@ -172,7 +173,7 @@ def identify(files, robot, *, params: str = "base", consistent: bool = False,
 
     Args:
         files: result files (``.npz``) or CSV files of ``robot``.
-        robot: a :class:`~ofsmc.Robot` (load it with ``friction=True`` / ``armature=True`` to
+        robot: a :class:`~ofsmc.robot.Robot` (load it with ``friction=True`` / ``armature=True`` to
             identify those columns too; they regroup with the bodies' inertias where the
             torques see only the sum).
         params: ``"base"`` (the identifiable combinations) or ``"full"``.
@@ -191,8 +192,9 @@ def identify(files, robot, *, params: str = "base", consistent: bool = False,
         validate: files kept out of the fit instead (their held-out residual is reported).
         prior: of the consistent solution (default ``"urdf"``; refused without
             ``consistent``): ``"urdf"`` (the robot's values), ``"box"`` (each
-            body a uniform cube of half its mass, :func:`~ofsmc.robot.pseudo_inertia.
-            box_guess`), a parameters file's dict (:func:`~ofsmc.ident.read_parameters`) or
+            body a uniform cube of half its mass,
+            :func:`~ofsmc.robot.pseudo_inertia.box_guess`), a parameters file's dict
+            (:func:`~ofsmc.ident.read_parameters`) or
             the full parameters (10 per body, then the joint terms).
         weight: the divergence's weight λ; ``None`` chooses it on the held-out data.
         min_speed: rows of a joint moving slower than this [rad/s] get no weight (default

@@ -47,8 +47,10 @@ class ReferenceSample(NamedTuple):
 class Observer(ABC):
     """Estimates joint positions and velocities from sampled position measurements.
 
-    Subclasses implement :meth:`_reset` and :meth:`_update`; the public :meth:`reset` and
-    :meth:`update` check their inputs once, so the arithmetic never sees an unchecked size.
+    Subclasses implement ``_reset`` and ``_update``; the public
+    :meth:`~ofsmc.observers.Observer.reset` and
+    :meth:`~ofsmc.observers.Observer.update` check their inputs once, so the arithmetic never sees
+    an unchecked size.
     ``update`` is called once per control sample with the measured position (and the reference,
     for observers in error coordinates);
     it returns ``(q̂, q̂̇)`` at that sample. Observers that use the torque (``needs_torque``)
@@ -57,7 +59,7 @@ class Observer(ABC):
     Attributes:
         nv: number of joints.
         dt: sample period [s].
-        needs_torque: whether :meth:`update` uses ``tau``.
+        needs_torque: whether :meth:`~ofsmc.observers.Observer.update` uses ``tau``.
     """
 
     needs_torque: bool = False
@@ -71,7 +73,7 @@ class Observer(ABC):
     def reset(self, q0: ArrayLike, v0: ArrayLike | None = None,
               ref: ReferenceSample | None = None) -> None:
         """Start from position ``q0`` [rad] and velocity ``v0`` [rad/s] (default 0); must come
-        before the first :meth:`update`."""
+        before the first :meth:`~ofsmc.observers.Observer.update`."""
         q0 = as_vector("q0", q0, self.nv, error=MeasurementError)
         v0 = None if v0 is None else as_vector("v0", v0, self.nv, error=MeasurementError)
         self._reset(q0.copy(), None if v0 is None else v0.copy(), ref)
@@ -93,8 +95,10 @@ class Observer(ABC):
 
     def update_trusted(self, q_meas: FloatArray, ref: ReferenceSample | None = None
                        ) -> tuple[FloatArray, FloatArray]:
-        """:meth:`update` for a caller that has already checked ``q_meas`` (a finite float64
-        vector of length ``nv``) and called :meth:`reset`: the controller's step."""
+        """:meth:`~ofsmc.observers.Observer.update` for a caller that has already checked
+        ``q_meas`` (a finite float64
+        vector of length ``nv``) and called :meth:`~ofsmc.observers.Observer.reset`: the
+        controller's step."""
         return self._update(q_meas, ref)
 
     def is_finite(self) -> bool:
@@ -118,7 +122,7 @@ class Observer(ABC):
     # ---------------------------------------------------------------- the compiled form
 
     def compiled_form(self) -> VelocityForm:
-        """The source's compiled form (:class:`VelocityForm`).
+        """The source's compiled form (:class:`~ofsmc.observers.base.VelocityForm`).
 
         Raises:
             NoCompiledForm: this source runs only in Python (its controller steps in Python).
@@ -129,8 +133,9 @@ class Observer(ABC):
 
     def compiled_start(self, q0: FloatArray, v0: FloatArray, ref: ReferenceSample
                        ) -> dict[str, FloatArray]:
-        """Its compiled state at :meth:`reset` with ``(q0, v0)`` and the reference at t0 (the
-        same start as :meth:`reset`)."""
+        """Its compiled state at :meth:`~ofsmc.observers.Observer.reset` with ``(q0, v0)`` and the
+        reference at t0 (the
+        same start as :meth:`~ofsmc.observers.Observer.reset`)."""
         return compiled_start(q0, v0)
 
     def load_compiled(self, state, started: bool, f_ready: bool) -> None:  # noqa: B027

@@ -172,7 +172,8 @@ class LinearObserver(Observer):
 
     def compiled_start(self, q0: FloatArray, v0: FloatArray, ref: ReferenceSample
                        ) -> dict[str, FloatArray]:
-        """ê(0) = (q0 − q_d(t0), v0 − q̇_d(t0)), as :meth:`reset` starts."""
+        """ê(0) = (q0 − q_d(t0), v0 − q̇_d(t0)), as :meth:`~ofsmc.observers.Observer.reset`
+        starts."""
         st = compiled_start(q0, v0)
         st["x"] = np.concatenate([q0 - ref.q, v0 - ref.qd])
         return st

@@ -94,7 +94,7 @@ def smo_psi(config: SlidingModeObserverConfig, q2: FloatArray, tau: FloatArray) 
 
 
 class SlidingModeObserver(Observer):
-    """Observer (27). The controller gives :attr:`W` and ŝ (:meth:`set_model`) before
+    """Observer (27). The controller gives ``W`` and ŝ (:meth:`set_model`) before
     :meth:`input`; the controller's sliding variables are the single place ŝ is computed."""
 
     needs_torque = True

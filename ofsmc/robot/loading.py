@@ -1,4 +1,5 @@
-"""``load_robot``: a URDF (built-in, example-robot-data or a path) into a :class:`Robot`.
+"""``load_robot``: a URDF (built-in, example-robot-data or a path) into a
+:class:`~ofsmc.robot.Robot`.
 
 yourdfpy checks the description (XML, joint types, masses, joint names) and reports problems in
 the URDF's own terms; Pinocchio builds the dynamics model, locks joints and loads visual meshes.
@@ -45,7 +46,7 @@ def load_robot(
 
     Args:
         source: a built-in name (``two_link_planar``), an example-robot-data name (``panda``,
-            ``ur5``, ...; see :func:`ofsmc.known_robots`) or a path to a URDF file.
+            ``ur5``, ...; see :func:`ofsmc.robot.known_robots`) or a path to a URDF file.
         params: parameterization of θ: ``full``, ``masses``, ``payload`` or ``base``.
         lock: joints to lock: names (held at the SRDF reference posture where there is one,
             else at 0) or a mapping name → position [rad or m]. ``None`` takes the robot's default
@@ -61,7 +62,7 @@ def load_robot(
         inertia: ``"check"`` (default) refuses a body whose rotational inertia is not physical;
             ``"repair"`` moves each such body to the nearest physical inertia (principal moments
             projected onto ``I1 + I2 ≥ I3``, ``I ≥ 0``, axes and mass kept, see
-            :func:`~ofsmc.robot.model.repair_inertias`), logs every change and keeps the list in
+            ``ofsmc.robot.model.repair_inertias``), logs every change and keeps the list in
             ``robot.inertia_repairs``.
         theta: a parameters file (``ofsmc identify --out``): the bodies take the identified
             inertial parameters (the full ones, or the base ones mapped to a representative

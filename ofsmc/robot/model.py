@@ -163,7 +163,7 @@ def _project_moments(lam: FloatArray) -> FloatArray:
 class Robot:
     """A fixed-base arm: dynamics, regressor, limits and a parameterization.
 
-    Build it with :func:`ofsmc.load_robot`. Every public method checks shapes and returns new
+    Build it with :func:`ofsmc.robot.load_robot`. Every public method checks shapes and returns new
     arrays; the methods starting with ``_`` skip the checks for the control loop.
 
     Attributes:
@@ -499,7 +499,7 @@ class Robot:
         rotation) in the world at two fixed configurations (0 and 0.5 on every joint). Two
         robots with the same signature move alike, whatever their inertias: result and
         parameters files carry it, so a log or parameters of ``ur3`` are not taken for
-        ``ur5``'s although their joints share names (:func:`same_kinematics`)."""
+        ``ur5``'s although their joints share names (``same_kinematics``)."""
         data = pin.Data(self.model)
         out: list[float] = []
         for x in (0.0, 0.5):

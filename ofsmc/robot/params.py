@@ -51,7 +51,8 @@ class Parameterization:
         columns: when ``P`` only selects columns of the identity, their indices (fast path).
         has_known_part: whether :math:`Y \pi_0` must be added to the torque (``payload`` only).
         joint_terms: optional per-joint parameters appended to θ after the inertial ones, in
-            the order of :data:`JOINT_TERMS`: ``viscous`` (column ``diag(v)``), ``coulomb``
+            the order of :data:`~ofsmc.robot.params.JOINT_TERMS`: ``viscous`` (column ``diag(v)``),
+            ``coulomb``
             (``diag(tanh(v/0.01))``), ``armature`` (``diag(a_r)``).
         regroup: for ``base``, the matrix R of ``θ = R π`` (the regrouping the torques see:
             ``θ = π₁ + K π₂``); ``None`` when θ follows from π by least squares through P.
@@ -77,7 +78,8 @@ class Parameterization:
         return self.P.shape[1]
 
     def with_joint_terms(self, terms, joint_names) -> Parameterization:
-        """This parameterization with per-joint ``terms`` (a subset of :data:`JOINT_TERMS`)."""
+        """This parameterization with per-joint ``terms`` (a subset of
+        :data:`~ofsmc.robot.params.JOINT_TERMS`)."""
         import dataclasses
 
         terms = tuple(t for t in JOINT_TERMS if t in terms)

@@ -27,8 +27,9 @@ PARAMETERS_VERSION = 2
 
 
 def check_kinematics(path: Path, signature, robot, what: str) -> None:
-    """Refuse a file whose recorded kinematic signature (:meth:`~ofsmc.Robot.
-    kinematic_signature`) is not ``robot``'s (a file without one, from an older ofsmc, is
+    """Refuse a file whose recorded kinematic signature (
+    :meth:`~ofsmc.robot.Robot.kinematic_signature`) is not ``robot``'s (a file without one, from an
+    older ofsmc, is
     checked by its joint names only, with a warning)."""
     from ofsmc.robot.model import same_kinematics
 
@@ -44,7 +45,8 @@ def check_kinematics(path: Path, signature, robot, what: str) -> None:
 
 
 def read_parameters(path: str | Path) -> dict[str, Any]:
-    """A parameters file written by :meth:`Identification.save`, checked: its format and
+    """A parameters file written by ``Identification.save`` (:class:`ofsmc.ident.Identification`),
+    checked: its format and
     version, and that ``theta``, ``pi`` (or null), ``names`` and ``joint_names`` have the
     types and lengths they must (the robot is checked by :func:`parameters_pi`).
 

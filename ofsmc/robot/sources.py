@@ -92,7 +92,7 @@ def example_robot_data_share() -> Path:
 
 
 def known_robots() -> tuple[str, ...]:
-    """Every robot name accepted by :func:`ofsmc.load_robot`."""
+    """Every robot name accepted by :func:`ofsmc.robot.load_robot`."""
     return BUILTIN_ROBOTS + EXAMPLE_ROBOTS
 
 

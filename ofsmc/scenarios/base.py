@@ -43,7 +43,8 @@ class ReferenceSpec:
             ``auto`` lets the robot's defaults choose amplitude and offset (see
             :mod:`ofsmc.scenarios.defaults`).
         amplitude, offset: [rad] scalar or per joint (``None``: robot default).
-        period [s], omega_n [rad/s]: of the square wave; frequency [Hz] of the sine.
+        period, omega_n: of the square wave [s], [rad/s].
+        frequency: of the sine [Hz]. move_time: of the minimum-jerk move [s].
     """
 
     kind: str = "square"
@@ -160,7 +161,7 @@ class Scenario:
             lock_map(self.lock)  # checks the syntax
 
     def lock_argument(self) -> list[str] | dict[str, float] | None:
-        """The ``lock`` argument of :func:`~ofsmc.load_robot` this scenario describes."""
+        """The ``lock`` argument of :func:`~ofsmc.robot.load_robot` this scenario describes."""
         return None if self.lock is None else lock_map(self.lock)
 
     def to_dict(self) -> dict[str, Any]:
@@ -170,7 +171,8 @@ class Scenario:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> Scenario:
-        """The scenario :meth:`to_dict` wrote (a result's ``meta["scenario"]``): every nested
+        """The scenario :meth:`~ofsmc.scenarios.Scenario.to_dict` wrote (a result's
+        ``meta["scenario"]``): every nested
         settings object rebuilt and validated, lists back to tuples.
 
         Raises:
@@ -205,7 +207,8 @@ def _tuples(value: Any) -> Any:
 
 
 def lock_map(items) -> list[str] | dict[str, float]:
-    """``("j1", "j2=0.3")`` → the ``lock`` argument of :func:`~ofsmc.load_robot` (a list of names
+    """``("j1", "j2=0.3")`` → the ``lock`` argument of :func:`~ofsmc.robot.load_robot` (a list of
+    names
     when no position is given, else a mapping with 0 for the names without one... the SRDF
     posture is used for bare names only when no item gives a value).
 
@@ -241,7 +244,7 @@ def override(obj: Any, path: str, value: Any) -> Any:
 
     On a :class:`Scenario` the path is recorded in its ``fixed`` fields: what the user sets
     wins over the per-robot defaults, and is refused by :func:`build` if it cannot apply.
-    A ``str`` value is parsed against the field's declared type (:func:`parse_field`), so
+    A ``str`` value is parsed against the field's declared type (``parse_field``), so
     ``sim.duration=abc`` or ``auto=maybe`` are refused with the field, the value and what was
     expected; the new object is validated by its own ``__post_init__``.
 
@@ -369,7 +372,7 @@ def scenario_robot(scn: Scenario):
     process: a sweep runs many rows on one robot, and the load (with the compiled tree's check
     against Pinocchio) costs tens of milliseconds. Keyed on the URDF's path, size and
     modification time, so an edited file is loaded again; robots are never mutated (the plant's
-    truth and the estimates are copies, :meth:`~ofsmc.Robot.with_theta`)."""
+    truth and the estimates are copies, :meth:`~ofsmc.robot.Robot.with_theta`)."""
     from ofsmc.robot import load_robot
     from ofsmc.robot.sources import resolve_source
 
@@ -451,7 +454,7 @@ def build(scn: Scenario):
     """Load the robots and build ``(plant, controller, sim_config)`` for a scenario.
 
     Raises:
-        ConfigError: a setting the user fixed cannot apply (:func:`check_settings`).
+        ConfigError: a setting the user fixed cannot apply (``check_settings``).
     """
     from ofsmc.scenarios.defaults import auto_spec
 

@@ -72,7 +72,8 @@ def auto_spec(robot, spec: ControllerSpec, ref_spec, keep=()) -> tuple[Controlle
     """The controller spec with gains and adaptation scaled to ``robot``, and the default
     reference amplitude and offset.
 
-    What the user set wins: a field of :data:`AUTO_FIELDS` named in ``keep`` (dotted paths
+    What the user set wins: a field of :data:`~ofsmc.scenarios.defaults.AUTO_FIELDS` named in
+    ``keep`` (dotted paths
     below the spec, e.g. ``"adaptation.gamma"`` or the group ``"gains"``), or one whose value
     differs from its dataclass default, is kept as given; the others get the robot's values.
     """

@@ -2,7 +2,7 @@
 run's experiment simulated again on a plant with the current estimate.
 
 A result file records its scenario (reference, controller and its gains, torque limits,
-initial state, period, duration); :func:`closed_loop_instruments` rebuilds it, replaces the
+initial state, period, duration); ``closed_loop_instruments`` rebuilds it, replaces the
 plant by the estimate (a Pinocchio plant with the estimate's inertias, friction and armature),
 switches the noise off, and returns the simulated positions and torques on the log's times. The
 regressor built from them is correlated with the measured one and not with its noise — what IV
@@ -23,7 +23,7 @@ __all__ = ["closed_loop_instruments"]
 
 def closed_loop_instruments():
     """``instruments(log, plant) → Log``: ``log``'s scenario simulated on ``plant`` (a
-    :class:`~ofsmc.Robot` with the current estimate) without noise.
+    :class:`~ofsmc.robot.Robot` with the current estimate) without noise.
 
     Raises (when called):
         IdentificationError: the log is a CSV (it records no experiment to re-run), its

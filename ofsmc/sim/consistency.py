@@ -16,7 +16,7 @@ From the logged θ̂ (any adaptive law, any parameterization that gives bodies: 
 - ``param_distance`` (samples,): the distance in the law's own metric — ½ θ̃ᵀΓ⁻¹θ̃ for the
   gradient law, Σ d_ψ(J‖Ĵ)/γ for log-det — the parameter term of V;
 - ``base_error`` (samples,): ``‖R(π̂ − π)‖ / ‖R π‖``, the relative error of the *base*
-  parameters (R the regrouping of :func:`~ofsmc.robot.params.base`): only they can converge —
+  parameters (R the regrouping of ``ofsmc.robot.params.base``): only they can converge —
   a fixed-base arm's full parameters have directions no motion excites;
 - ``prediction_error`` (samples,): the RMS torque error of π̂ over a fixed stretch of the
   reference (its first 10 s, 200 samples, inverse dynamics at q_d, q̇_d, q̈_d) relative to the
@@ -95,7 +95,7 @@ _REGROUPS: dict[tuple, FloatArray] = {}
 
 
 def _regroup(robot) -> FloatArray:
-    """The base parameters' regrouping of ``robot`` (:func:`~ofsmc.robot.params.base`), once
+    """The base parameters' regrouping of ``robot`` (``ofsmc.robot.params.base``), once
     per kinematics and gravity in a process (it costs ~3 ms, a run's finish a few)."""
     key = (tuple(robot.kinematic_signature()), tuple(np.asarray(robot.model.gravity.linear)))
     if key not in _REGROUPS:

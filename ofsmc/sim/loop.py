@@ -65,7 +65,7 @@ class SimConfig:
         disturbance: :class:`~ofsmc.sim.DisturbanceConfig`, external torques (impulses,
             steps at seeded times) and a payload that arrives during the run.
         seed: seed of every random draw (noise).
-        noise: :class:`NoiseConfig`.
+        noise: :class:`~ofsmc.sim.NoiseConfig`.
         q0, v0: initial state [rad], [rad/s] (default: the reference at t = 0, at rest).
         max_position: ‖q‖ bound [rad]; max_velocity: ‖q̇‖ bound [rad/s]; beyond → diverged.
         max_log_bytes: the in-memory log a run may take [bytes] (default 4 GB); a longer run
@@ -272,11 +272,11 @@ def _installed_versions() -> tuple[tuple[str, str], ...]:
 def simulate(plant_robot, controller: Controller, config: SimConfig | None = None, *,
              meta: dict | None = None,
              progress: Callable[[int, int], None] | None = None, plant=None) -> Result:
-    """Run the closed loop and return its :class:`Result` (status ``ok``, ``diverged`` or
+    """Run the closed loop and return its :class:`~ofsmc.sim.Result` (status ``ok``, ``diverged`` or
     ``interrupted``; the log up to the last sample is kept in every case).
 
     Args:
-        plant_robot: the plant (a :class:`~ofsmc.Robot` with the true parameters).
+        plant_robot: the plant (a :class:`~ofsmc.robot.Robot` with the true parameters).
         controller: any :class:`~ofsmc.control.Controller` on a model of the same arm.
         config: :class:`SimConfig`.
         meta: extra metadata stored in the result.
@@ -301,8 +301,8 @@ def simulate(plant_robot, controller: Controller, config: SimConfig | None = Non
 def simulate_many(runs: list[tuple], *, progress: Callable[[int, int], None] | None = None,
                   threads: int | None = None) -> list[Result]:
     """Run several closed loops ``(plant_robot, controller, config, meta[, plant])``; those on the
-    compiled path advance side by side, chunk by chunk (:func:`ofsmc.sim.fused.
-    timed_chunks_many`), the others one after the other. The results are
+    compiled path advance side by side, chunk by chunk (
+    :func:`ofsmc.sim.fused.timed_chunks_many`), the others one after the other. The results are
     those :func:`simulate` gives each run alone (the same arithmetic, sample by sample).
     ``progress(k, n)`` follows the compiled batch. An interrupt marks every unfinished run
     ``interrupted`` (logs kept).
@@ -462,7 +462,7 @@ def _interrupted(err: BaseException, dt: float) -> tuple:
 
 def _finish(prep: _Prepared, status: str, message: str, k_done: int, wall: float, *,
             progress: Callable[[int, int], None] | None = None) -> Result:
-    """The run's :class:`Result` from its buffers (shielded from a second interrupt)."""
+    """The run's :class:`~ofsmc.sim.Result` from its buffers (shielded from a second interrupt)."""
     plant_robot, controller, cfg = prep.plant_robot, prep.controller, prep.cfg
     n, nv, dt = cfg.samples, plant_robot.nv, cfg.dt
     logs, extra = prep.logs, prep.extra

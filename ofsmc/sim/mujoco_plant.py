@@ -184,7 +184,7 @@ class MujocoPlant:
         config: :class:`PlantConfig` with ``engine="mujoco"``.
         dt: control period [s]; substeps: MuJoCo steps per sample (timestep ``dt/substeps``).
         integrator: ``"rk4"`` (default) or ``"euler"`` (MuJoCo's semi-implicit Euler, with
-            its damping implicit); :data:`MUJOCO_INTEGRATORS`.
+            its damping implicit); :data:`~ofsmc.sim.mujoco_plant.MUJOCO_INTEGRATORS`.
 
     Raises:
         ConfigError: MuJoCo is not installed, or it has no such integrator (``"rk2"``).

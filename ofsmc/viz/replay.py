@@ -462,7 +462,7 @@ def write_html(results, path: str | Path, *, fps: float = 30.0, speed: float = 1
         speed: playback speed (2 plays twice as fast as real time).
         ghost: draw the translucent robot following the desired trajectory.
         spacing: distance between robots [m] (default: each pair 1.2 × the sum of their
-            reaches, :func:`run_offsets`; several runs are labelled on the ground).
+            reaches, ``run_offsets``; several runs are labelled on the ground).
     """
     results = _as_list(results)
     _check_rates(fps, speed)
