@@ -4,7 +4,8 @@ r"""The adaptation laws, siblings under one small interface (:class:`AdaptationL
   (16) with the smooth projection (17) (:class:`SmoothProjection`; the paper's + sign is an
   erratum), integrated at the control period.
 - :class:`LogDetAdaptation`: the physically consistent law
-  (:func:`~ofsmc.control.adaptation.mirror_update`), mirror descent in the log-det geometry of each body's pseudo-inertia.
+  (:func:`~ofsmc.control.adaptation.mirror_update`), mirror descent in the log-det geometry
+  of each body's pseudo-inertia.
 
 Each law hands over its compiled form, :meth:`AdaptationLaw.compiled`: an :class:`AdaptArrays`
 named tuple (its law code and arrays) that the one compiled control sample
