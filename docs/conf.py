@@ -106,6 +106,19 @@ def _attribute_names(app, what, name, obj, options, lines) -> None:
                 lines[i] = m.group(1) + re.sub(r",\s*", "/", m.group(2)) + line[m.end(2):]
 
 
+def _absolute_values(app, what, name, obj, options, lines) -> None:
+    """``|x|`` in a docstring is an absolute value (ofsmc defines no substitutions)."""
+    import re
+
+    bars = re.compile(r"(?<![\\|])\|(?=[^|\s])([^|`]*?[^|\s])\|(?!\|)")
+    for i, line in enumerate(lines):
+        if "|" in line:
+            parts = re.split(r"(``.+?``)", line)  # not inside inline literals
+            lines[i] = "".join(p if k % 2 else bars.sub(r"\\|\1\\|", p)
+                               for k, p in enumerate(parts))
+
+
 def setup(app) -> None:
+    app.connect("autodoc-process-docstring", _absolute_values, priority=400)
     app.connect("autodoc-process-docstring", _no_inline_type, priority=400)
     app.connect("autodoc-process-docstring", _attribute_names, priority=400)

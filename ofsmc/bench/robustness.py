@@ -14,7 +14,7 @@ controller and axis:
 The axes (severity 0 = nominal; the torque scales are fractions of each joint's effort limit,
 so one grid fits arms from 1 to 300 N·m):
 
-==================  =====================================================================
+=================== =====================================================================
 ``model``           θ̂(0) = (1 − s)·θ: the model's (and the adaptation's start) parameter error
 ``noise``           σ_q = s rad of position noise
 ``torque_noise``    σ_τ = s · τ_max of torque noise
@@ -24,7 +24,7 @@ so one grid fits arms from 1 to 300 N·m):
                     times after 1 s (:class:`~ofsmc.sim.DisturbanceConfig`)
 ``friction_loss``   MuJoCo's dry friction s · τ_max (the MuJoCo plant only)
 ``damping``         MuJoCo's joint damping s N·m·s/rad (the MuJoCo plant only)
-==================  =====================================================================
+=================== =====================================================================
 
 The rows are ordinary :class:`~ofsmc.bench.BenchRow` s (``axis``, ``level``): cached, run on
 local processes or Dask, one robot's rows batched, like ``ofsmc bench``.
