@@ -7,7 +7,7 @@ copyright = "2026, ofsmc developers"
 extensions = ["sphinx.ext.autodoc", "sphinx.ext.napoleon", "sphinx.ext.mathjax", "myst_parser"]
 source_suffix = {".md": "markdown", ".rst": "restructuredtext"}
 root_doc = "index"
-exclude_patterns = ["_build", "**/runs.json"]
+exclude_patterns = ["_build", "_generated", "**/runs.json"]
 nitpicky = True
 # outside ofsmc, with no inventory to link to (the build runs offline)
 nitpick_ignore_regex = [(r"py:.*", r"(numpy|np|pinocchio|pin|scipy|matplotlib|meshcat|dask|"
@@ -68,6 +68,24 @@ def _write_internals() -> None:
 
 
 _write_internals()
+
+
+def _write_generated() -> None:
+    """Tables rendered at build time from the files a run wrote (never pasted): the
+    robustness scores from ``robustness/scores.json`` (``ofsmc bench --robustness --charts``)."""
+    import json
+    from pathlib import Path
+
+    from ofsmc.bench.robustness import scores_markdown
+
+    here = Path(__file__).parent
+    out = here / "_generated"
+    out.mkdir(exist_ok=True)
+    table = json.loads((here / "robustness" / "scores.json").read_text())
+    (out / "robustness_scores.md").write_text(scores_markdown(table) + "\n")
+
+
+_write_generated()
 
 
 def _no_inline_type(app, what, name, obj, options, lines) -> None:

@@ -15,7 +15,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PAGES = [ROOT / "README.md", *sorted(p for p in (ROOT / "docs").rglob("*.md")
-                                     if "_build" not in p.parts)]
+                                     if not {"_build", "_generated"} & set(p.parts))]
 #: pages whose code needs something a test provides: run where that test runs
 ELSEWHERE = {"franka.md": "runs against franky-sim in tests/test_franka.py "
                           "(test_the_docs_python_example_runs)"}
@@ -83,8 +83,7 @@ def test_every_ofsmc_command_parses(page: Path, command: str) -> None:
 
 def test_every_page_is_in_the_site() -> None:
     """A page nobody can reach is a page nobody keeps true."""
-    index = "\n".join(p.read_text() for p in (ROOT / "docs").rglob("*.md")
-                      if "_build" not in p.parts)
+    index = "\n".join(p.read_text() for p in PAGES[1:])
     for page in PAGES[1:]:
         rel = page.relative_to(ROOT / "docs").with_suffix("").as_posix()
         if rel in ("index",):

@@ -206,9 +206,9 @@ def write_charts(table: list[dict[str, Any]], folder) -> list:
     return written
 
 
-def format_scores(table: list[dict[str, Any]]) -> str:
-    """The scores as a plain-text table: one line per robot × plant × controller, a column
-    per axis (score, and the critical level in brackets)."""
+def _score_cells(table: list[dict[str, Any]]) -> list[list[str]]:
+    """A header and one row per robot × plant × controller, a column per axis (the score, and
+    the critical level in brackets)."""
     axes = []
     for r in table:
         if r["axis"] not in axes:
@@ -219,8 +219,23 @@ def format_scores(table: list[dict[str, Any]]) -> str:
         crit = "—" if r["critical"] is None else f"{r['critical']:g}"
         lines.setdefault(key, {})[r["axis"]] = f"{r['score']:.2f} ({crit})"
     head = ["robot", "plant", "controller", *axes]
-    cells = [head] + [[str(k[0]), k[1], k[2], *(v.get(a, "") for a in axes)]
-                      for k, v in lines.items()]
+    return [head] + [[str(k[0]), k[1], k[2], *(v.get(a, "") for a in axes)]
+                     for k, v in lines.items()]
+
+
+def scores_markdown(table: list[dict[str, Any]]) -> str:
+    """The scores (:func:`scores` rows, or ``scores.json``) as a Markdown table."""
+    cells = _score_cells(table)
+    out = ["| " + " | ".join(c) + " |" for c in cells]
+    out.insert(1, "|" + "---|" * len(cells[0]))
+    return "\n".join(out)
+
+
+def format_scores(table: list[dict[str, Any]]) -> str:
+    """The scores as a plain-text table: one line per robot × plant × controller, a column
+    per axis (score, and the critical level in brackets)."""
+    cells = _score_cells(table)
+    head = cells[0]
     widths = [max(len(c[i]) for c in cells) for i in range(len(head))]
     out = ["  ".join(x.ljust(w) for x, w in zip(c, widths, strict=True)) for c in cells]
     out.insert(1, "  ".join("-" * w for w in widths))
