@@ -201,20 +201,24 @@ def check_reference(reference, robot, duration: float, config: FrankaConfig,
     vmax = config.reference_velocity_fraction * robot.velocity_limit
     for t in np.arange(0.0, duration + 0.5 * step, step):
         q, qd, _ = reference(min(float(t), duration))
-        bad = np.flatnonzero((q < lo) | (q > hi))
-        if bad.size:
-            i = int(bad[0])
+        i = _first((q < lo) | (q > hi))
+        if i is not None:
             raise ConfigError(
                 f"the reference takes {robot.joint_names[i]} to {q[i]:.3f} rad at t = {t:.2f} s, "
                 f"outside [{lo[i]:.3f}, {hi[i]:.3f}] (its limits less 2 × position_margin): "
                 f"{remedy}, or move reference.offset")
-        fast = np.flatnonzero(np.abs(qd) > vmax)
-        if fast.size:
-            i = int(fast[0])
+        i = _first(np.abs(qd) > vmax)
+        if i is not None:
             raise ConfigError(
                 f"the reference moves {robot.joint_names[i]} at {qd[i]:.3f} rad/s at t = "
                 f"{t:.2f} s, above {vmax[i]:.3f} rad/s ({config.reference_velocity_fraction:g} "
                 f"of its velocity limit, reference_velocity_fraction): {remedy}")
+
+
+def _first(mask: np.ndarray) -> int | None:
+    """The first joint where ``mask`` holds (``None``: none)."""
+    idx = np.flatnonzero(mask)
+    return int(idx[0]) if idx.size else None
 
 
 def check_franka_scenario(scn, dry_run: bool = False) -> None:
@@ -343,14 +347,12 @@ def run_franka(scn, robot, model, config: FrankaConfig | None = None, *,
                 L_period[k], L_compute[k], L_loop[k] = math.nan, math.nan, math.nan
                 L_rate[k], L_missed[k] = st.success_rate, 1.0
                 k += 1
-            bad = np.flatnonzero((q < lower) | (q > upper))
-            if bad.size:
-                i = int(bad[0])
+            i = _first((q < lower) | (q > upper))
+            if i is not None:
                 raise _SafetyStop(f"{model.robot.joint_names[i]} at {q[i]:.4f} rad came within "
                                   f"{config.position_margin:g} rad of its limit")
-            fast = np.flatnonzero(np.abs(v) > vlim)
-            if fast.size:
-                i = int(fast[0])
+            i = _first(np.abs(v) > vlim)
+            if i is not None:
                 raise _SafetyStop(f"{model.robot.joint_names[i]} moved at {v[i]:.3f} rad/s, "
                                   f"above {config.velocity_fraction:g} of its limit")
             tau = _step_controller(controller, k * dt, dt, q, v, needs_v)
