@@ -53,7 +53,8 @@ def _write_internals() -> None:
         source = Path(module.__file__).read_text()
         defined = [n for n, obj in vars(module).items() if not n.startswith("_") and (
             (getattr(obj, "__module__", None) == name and callable(obj))
-            or re.search(rf"^{re.escape(n)}\s*(:[^=\n]*)?=", source, re.M))]
+            or re.search(rf"^(\w+\s*,\s*)*{re.escape(n)}\s*(,\s*\w+\s*)*(:[^=\n]*)?=",
+                         source, re.M))]
         # a re-exported function or class is documented on the layer's page; a constant
         # only here (autodoc cannot tell a package's imported data from its own)
         own = [n for n in dict.fromkeys([*getattr(module, "__all__", ()), *defined])
@@ -61,9 +62,13 @@ def _write_internals() -> None:
                and not (n in exported and getattr(package, n, None) is getattr(module, n)
                         and (callable(getattr(module, n)) or isinstance(getattr(module, n),
                                                                          type)))]
+        # what it imports and lists in ``__all__`` is documented where it is defined (the
+        # default ``members`` would add it: two descriptions of one object)
+        imported = [n for n in getattr(module, "__all__", ()) if n not in defined]
         lines += [f".. automodule:: {name}",
                   f"   :members: {', '.join(own)}" if own else "   :no-members:",
-                  "   :undoc-members:" if own else "", ""]
+                  "   :undoc-members:" if own else "",
+                  f"   :exclude-members: {', '.join(imported)}" if own and imported else "", ""]
     Path(__file__).with_name("api").joinpath("internals.rst").write_text("\n".join(lines))
 
 

@@ -365,7 +365,7 @@ class Robot:
         at seeded random states on first use (cached).
 
         Raises:
-            ofsmc.dynamics.TreeUnsupported: a joint type it does not know, or a mismatch.
+            ofsmc.errors.TreeUnsupported: a joint type it does not know, or a mismatch.
         """
         cached = self.__dict__.get("_tree")
         if cached is None:
