@@ -16,7 +16,9 @@ nitpick_ignore_regex = [(r"py:.*", r"(numpy|np|pinocchio|pin|scipy|matplotlib|me
                          r"Sequence|Any|Iterator|NamedTuple|optional|abc\.ABC)")]
 autodoc_typehints = "none"
 autodoc_member_order = "bysource"
-autodoc_default_options = {"members": True, "show-inheritance": False}
+# no default ``members``: Sphinx would let it override a page's explicit list (each page says
+# what it documents)
+autodoc_default_options = {"show-inheritance": False}
 napoleon_google_docstring = True
 napoleon_numpy_docstring = False
 napoleon_use_ivar = True

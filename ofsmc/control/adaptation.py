@@ -7,7 +7,8 @@ r"""The adaptation laws, siblings under one small interface (:class:`AdaptationL
   (:func:`~ofsmc.control.adaptation.mirror_update`), mirror descent in the log-det geometry
   of each body's pseudo-inertia.
 
-Each law hands over its compiled form, :meth:`AdaptationLaw.compiled`: an :class:`AdaptArrays`
+Each law hands over its compiled form, :meth:`~ofsmc.control.AdaptationLaw.compiled`: an
+:class:`AdaptArrays`
 named tuple (its law code and arrays) that the one compiled control sample
 (:mod:`ofsmc.control.sample`) and the Python step both pass to
 :func:`~ofsmc.control.adaptation.adaptation_update`.

@@ -111,9 +111,10 @@ class ControllerSpec:
 
 
 def spec_settings(spec: ControllerSpec) -> tuple[str, ...]:
-    """The fields of ``spec`` (dotted, below the spec) that :func:`make_controller` reads for
+    """The fields of ``spec`` (dotted, below the spec) that :func:`~ofsmc.control.make_controller`
+    reads for
     this controller: a setting outside them cannot change the controller, so a scenario that
-    names one is refused rather than run without it (:func:`ofsmc.scenarios.base.build`).
+    names one is refused rather than run without it (:func:`ofsmc.scenarios.build`).
 
     A group (``"gains"``) stands for all its fields; the adaptation's fields depend on its law
     (the log-det laws have no box; the gradient laws have no ``log_det_gain``; only the

@@ -1,9 +1,11 @@
 r"""The kinematic tree of a loaded Pinocchio model as plain arrays, and the compiled (numba)
 rigid-body algorithms that run on them.
 
-Pinocchio stays the model and the reference: :func:`compile_tree` reads the joint placements,
+Pinocchio stays the model and the reference: :func:`~ofsmc.dynamics.compile_tree` reads the joint
+placements,
 joint types and axes, and the 10 inertial parameters per body out of a ``pin.Model``, and
-:meth:`CompiledTree.check` compares every algorithm here with Pinocchio at seeded random states.
+:meth:`~ofsmc.dynamics.CompiledTree.check` compares every algorithm here with Pinocchio at seeded
+random states.
 The arrays are what the fused closed loop (:mod:`ofsmc.sim.fused`) runs on: no Python call, and
 no Pinocchio call, per step.
 

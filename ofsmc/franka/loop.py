@@ -9,15 +9,15 @@ A run, in order:
 2. **the start**: a minimum-jerk joint position motion to the reference's start pose,
    ``q(s) = q_0 + (q_d(0) - q_0)(10 s^3 - 15 s^4 + 6 s^5)``, ``s = t/T``, with ``T`` the
    shortest time that keeps the peak velocity ``1.875 Δ/T`` and acceleration
-   ``5.77 Δ/T²`` within :attr:`FrankaConfig.start_velocity` and
-   :attr:`~FrankaConfig.start_acceleration`; then torque control;
+   ``5.77 Δ/T²`` within :attr:`~ofsmc.franka.FrankaConfig.start_velocity` and
+   :attr:`~ofsmc.franka.FrankaConfig.start_acceleration`; then torque control;
 3. **every cycle**: read the state (``q``, the robot's ``q̇``), run the controller's compiled
    ``update`` (its observer uses ``q`` only), and command
 
    .. math:: \tau_{sent} = \mathrm{rate}\big(\mathrm{clip}(\mathrm{lowpass}(\tau - g_r(q)))\big)
 
    where :math:`g_r` is the gravity torque the robot adds to every command itself (its own
-   model, :meth:`~ofsmc.franka.model.FrankaModel.gravity_torque`): subtracting it makes the
+   model, :meth:`~ofsmc.franka.FrankaModel.gravity_torque`): subtracting it makes the
    joints apply the law's :math:`\tau` — the paper's laws model the whole
    :math:`M\ddot q + C\dot q + g`, and their adaptation estimates gravity with the rest, so
    the robot's compensation is taken out rather than modelled as a known part (that would
@@ -31,9 +31,10 @@ A run, in order:
 4. **the end**: the last command carries ``motion_finished``. A robot error
    (``ControlException``, a reflex), a lost connection (``NetworkException``), Ctrl-C, a
    sample the controller refuses, or ofsmc's own checks (a joint within
-   :attr:`~FrankaConfig.position_margin` of its limit, faster than
-   :attr:`~FrankaConfig.velocity_fraction` of its limit, or farther than
-   :attr:`~FrankaConfig.max_error` from the reference) stop the robot (``Robot::stop``) and
+   :attr:`~ofsmc.franka.FrankaConfig.position_margin` of its limit, faster than
+   :attr:`~ofsmc.franka.FrankaConfig.velocity_fraction` of its limit, or farther than
+   :attr:`~ofsmc.franka.FrankaConfig.max_error` from the reference) stop the robot
+   (``Robot::stop``) and
    end the run with status ``error``, ``interrupted``, ``diverged`` or ``stopped`` and the
    message, keeping the log up to that sample — as a diverged simulation keeps its own.
 

@@ -5,7 +5,8 @@ A Franka arm compensates gravity inside its own controller: the torque it applie
 command plus ``g(q)`` of *its* model — libfranka's ``Model::gravity``, which is Pinocchio's
 generalized gravity on the served URDF with the total load (``m_total`` at ``F_x_Ctotal``
 in the flange frame, link8) added to the last body, under the gravity vector the robot
-reports (``O_ddP_O``). :func:`end_effector_urdf` writes that load into the URDF as a fixed
+reports (``O_ddP_O``). :func:`~ofsmc.franka.end_effector_urdf` writes that load into the URDF as a
+fixed
 link on link8, so that the controller's model, the dry run's plant and the gravity model are
 one robot, loaded the one way every ofsmc robot is.
 """
@@ -61,7 +62,7 @@ def _parse(urdf: str, source: str):
 
 
 def written_load(urdf: str, source: str = "the URDF") -> EndEffector | None:
-    """The load ofsmc wrote into ``urdf`` (:func:`end_effector_urdf`), or ``None``.
+    """The load ofsmc wrote into ``urdf`` (:func:`~ofsmc.franka.end_effector_urdf`), or ``None``.
 
     Raises:
         RobotLoadError: ``urdf`` is not a URDF (the message names ``source``).

@@ -32,7 +32,8 @@ _MODEL_FIELD = {"viscous": "damping", "coulomb": "friction", "armature": "armatu
 
 
 def same_kinematics(signature, robot) -> bool:
-    """Whether a recorded :meth:`Robot.kinematic_signature` is ``robot``'s (to 1e-9 m and
+    """Whether a recorded :meth:`~ofsmc.robot.Robot.kinematic_signature` is ``robot``'s (to 1e-9 m
+    and
     1e-9 in each rotation entry: the same URDF numbers, loaded anywhere)."""
     mine = np.asarray(robot.kinematic_signature())
     try:
@@ -105,8 +106,8 @@ def repair_inertias(model: pin.Model, *, what: str = "model") -> list[dict]:
     mass ≤ 0 are not repaired (they are refused by :func:`check_physical`).
 
     Returns:
-        one entry per changed body: joint, moments before and after [kg·m²], and the relative
-        change ``‖ΔI_c‖ / ‖I_c‖``. Each is also logged as a warning.
+        One entry per changed body (its joint, the moments before and after [kg·m²], and the
+        relative change ``‖ΔI_c‖ / ‖I_c‖``), each also logged as a warning.
     """
     changes = []
     for j in range(1, model.njoints):

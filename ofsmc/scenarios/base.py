@@ -1,5 +1,6 @@
 """Experiments as data: a :class:`Scenario` names a robot, a reference, a controller, the plant's
-true parameters and the simulation settings; :func:`run_scenario` turns it into a result.
+true parameters and the simulation settings; :func:`~ofsmc.scenarios.run_scenario` turns it into a
+result.
 
 Any field can be overridden by a dotted path (``controller.observer.epsilon=0.05``), which is
 how the CLI's ``--set`` works.

@@ -3,7 +3,8 @@ r"""The closed loop: a discrete controller at period dt (zero-order hold) on a c
 Between samples the plant :math:`M(q)\ddot q + C(q,\dot q)\dot q + g(q) = \tau` (its true
 parameters, forward dynamics by ``pin.aba``) is integrated with ``substeps`` fixed steps per
 sample of RK4 (the default), the explicit midpoint rule (``"rk2"``) or semi-implicit Euler
-(``"euler"``, MuJoCo's default): :attr:`SimConfig.integrator`. Measurements are taken at the
+(``"euler"``, MuJoCo's default): :attr:`~ofsmc.sim.SimConfig.integrator`. Measurements are taken at
+the
 samples. A non-finite state or one beyond the bounds stops the run with status ``diverged``;
 Ctrl-C stops it with ``interrupted``; in both cases the log up to that sample is kept.
 """
@@ -546,7 +547,8 @@ INTEGRATOR_NAMES = {"rk4": "RK4", "rk2": "RK2 (explicit midpoint)",
 
 
 def choose_path(path: str, plant_robot, controller, engine: str = "pinocchio") -> str:
-    """``"compiled"``, ``"pinocchio"`` or ``"step"`` for a run (see :attr:`SimConfig.path`):
+    """``"compiled"``, ``"pinocchio"`` or ``"step"`` for a run (see
+    :attr:`~ofsmc.sim.SimConfig.path`):
     ``"step"`` is the loop of ``pinocchio`` with the controller's own (compiled) step, for a
     plant the fused loop does not integrate (MuJoCo).
 
@@ -756,7 +758,8 @@ def log_bytes(samples: int, nv: int, p: int) -> int:
 def lyapunov(plant_robot, controller: Controller, s: dict[str, FloatArray]) -> FloatArray | None:
     r""":math:`V = \tfrac12 S^T M(q) S + \tfrac12 \tilde\theta^T \Gamma^{-1} \tilde\theta` (eq. 20)
     with the true S and M of the plant and :math:`\tilde\theta = \theta - \hat\theta`, for the
-    controllers that define it (:meth:`Controller.lyapunov_spec`; the θ̃ term only when adaptive
+    controllers that define it (:meth:`~ofsmc.control.Controller.lyapunov_spec`; the θ̃ term only
+    when adaptive
     and on the same parameterization)."""
     spec = controller.lyapunov_spec()
     if spec is None or s["t"].size == 0:

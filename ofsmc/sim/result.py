@@ -72,7 +72,7 @@ class Result:
         return int(self.signals["q"].shape[1])
 
     def metrics(self, transient: float | None = None) -> dict[str, Any]:
-        """The metrics of SPEC §3 (see :func:`ofsmc.sim.metrics.compute_metrics`)."""
+        """The run's metrics (see :func:`~ofsmc.sim.compute_metrics`)."""
         from ofsmc.sim.metrics import compute_metrics
 
         return compute_metrics(self, transient=transient)
