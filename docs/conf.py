@@ -7,7 +7,8 @@ copyright = "2026, ofsmc developers"
 extensions = ["sphinx.ext.autodoc", "sphinx.ext.napoleon", "sphinx.ext.mathjax", "myst_parser"]
 source_suffix = {".md": "markdown", ".rst": "restructuredtext"}
 root_doc = "index"
-exclude_patterns = ["_build", "_generated", "**/runs.json"]
+# claims.md is included by paper.md (written by ``ofsmc paper``), not a page of its own
+exclude_patterns = ["_build", "_generated", "**/runs.json", "paper/claims.md"]
 nitpicky = True
 # outside ofsmc, with no inventory to link to (the build runs offline)
 nitpick_ignore_regex = [(r"py:.*", r"(numpy|np|pinocchio|pin|scipy|matplotlib|meshcat|dask|"

@@ -39,6 +39,7 @@ def test_every_python_block_runs(page: Path, tmp_path, monkeypatch, capsys) -> N
     code = "\n".join(blocks(page, "python"))
     for placeholder, value in PLACEHOLDERS.items():
         code = code.replace(placeholder, value)
+    code = code.replace('"models/urdf/', f'"{ROOT}/models/urdf/')  # paths from the repository
     monkeypatch.chdir(tmp_path)
     exec(compile(code, str(page), "exec"), {"__name__": "__docs__"})
     capsys.readouterr()
