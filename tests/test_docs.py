@@ -104,3 +104,37 @@ def test_example_compare_under_noise(tmp_path, capsys) -> None:
     assert max(summary["aofbsmc"]["chattering"]) < 0.1 * max(
         summary["asmc[difference]"]["chattering"])
     assert (tmp_path / "two_link_planar-aofbsmc.png").is_file()
+
+
+def _synopses(page: Path) -> list[tuple[str, set[str]]]:
+    """``(subcommand, its --options)`` of each ``ofsmc SUB …`` synopsis in the ``text`` blocks
+    (continuation lines indented under it included; comments after ``#`` dropped)."""
+    found: list[tuple[str, set[str]]] = []
+    for block in blocks(page, "text"):
+        for line in block.splitlines():
+            code = line.split(" #")[0]
+            m = re.match(r"ofsmc (\w[\w-]*)", code)
+            if m:
+                found.append((m.group(1), set()))
+            elif not code.startswith(" ") or not found:
+                continue
+            found[-1][1].update(re.findall(r"(?<![\w-])--[a-z][\w-]*", code))
+    return found
+
+
+SYNOPSES = [(p, sub, opts) for p in PAGES for sub, opts in _synopses(p)]
+
+
+@pytest.mark.parametrize("page,sub,options", SYNOPSES,
+                         ids=[f"{_name(p)}:{s}" for p, s, _ in SYNOPSES])
+def test_every_synopsis_names_real_options(page: Path, sub: str, options: set[str]) -> None:
+    """The CLI at a glance (README) and the command line page list only options that exist."""
+    import argparse
+
+    from ofsmc.cli import get_argument_parser
+
+    subparsers = next(a for a in get_argument_parser()._actions
+                      if isinstance(a, argparse._SubParsersAction))
+    assert sub in subparsers.choices, f"{_name(page)}: `ofsmc {sub}` is no subcommand"
+    known = set(subparsers.choices[sub]._option_string_actions)
+    assert options <= known, f"{_name(page)}: ofsmc {sub} has no {sorted(options - known)}"
