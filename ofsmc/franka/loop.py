@@ -290,8 +290,6 @@ def run_franka(scn, robot, model, config: FrankaConfig | None = None, *,
     # the first update compiles (or loads) the kernels: never inside the 1 ms cycle
     controller.reset(state.q, None, 0.0)
     _step_controller(controller, 0.0, dt, state.q, state.dq, needs_v)
-    TorqueShaper(model.robot.effort_limit, config, dt)(controller.signals["tau"],
-                                                       model.gravity_torque(state.q))
     q_d0 = controller.reference(0.0)[0]
     motion = StartMotion.plan(state.q, q_d0, config)
     log.info("moving to the start pose (%.3f rad at most) in %.2f s", float(np.max(np.abs(
